@@ -11,6 +11,8 @@
 //! * [`stats`]: lateness, compute-time and period histograms, deadline misses;
 //! * [`log`]: every tick into a bounded lock-free ring drained by a non-real-time thread to MCAP
 //!   (Foxglove) and CSV, drops counted;
+//! * [`node`]: the loop on a thread of its own ([`ServoThread`]), its status published
+//!   through a triple buffer ([`StatusReader`]);
 //! * [`rt`]: best-effort memory locking and SCHED_FIFO.
 //!
 //! Inside a tick nothing allocates, locks or blocks on anything but the arm's own I/O.
@@ -18,12 +20,17 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod log;
+pub mod node;
 pub mod rt;
 pub mod safety;
 pub mod servo;
 pub mod stats;
 
 pub use log::{LogFiles, LogSummary, TickRecord};
+pub use node::{ServoRunSummary, ServoThread, StatusReader, ThreadOptions};
 pub use safety::{FaultReason, Reaction, SafetyLimits};
-pub use servo::{Command, Rejection, ServoConfig, ServoHandle, ServoLoop, ServoState, Status};
+pub use servo::{
+    Command, Heartbeat, MotionStats, Rejection, ServoConfig, ServoHandle, ServoLoop, ServoState,
+    Status, StopCause, StreamTarget,
+};
 pub use stats::{Histogram, TimingStats, TimingSummary};

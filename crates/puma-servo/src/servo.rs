@@ -18,6 +18,8 @@
 //!
 //! Motion is only possible when calibrated; a fault needs an explicit reset.
 
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use puma_control::{ControlInput, Controller};
@@ -26,7 +28,7 @@ use puma_hw::{
     Conversion, CycleClock, EncoderBank, IoConfig, PositionOverflowTest, RawInputs, RawOutputs,
     VelocityFilter, VelocityTest, N_JOINTS,
 };
-use puma_model::{JointVector, Model};
+use puma_model::{DampingOptions, JointVector, Model, TwistFrame};
 use puma_traj::{Setpoint, Trajectory};
 use serde::Serialize;
 
@@ -46,6 +48,9 @@ pub enum ServoState {
     Holding,
     /// Following a trajectory.
     Moving,
+    /// Following a stream of Cartesian velocity commands (teleoperation) through the
+    /// singularity-robust inverse Jacobian; stops by itself when the stream goes stale.
+    Streaming,
     /// Decelerating along the path to rest (on request or for a fault).
     Stopping,
     /// Stopped for a fault: amplifiers off, brakes on, until reset.
@@ -65,6 +70,7 @@ impl ServoState {
             ServoState::Calibrating => "calibrating",
             ServoState::Holding => "holding",
             ServoState::Moving => "moving",
+            ServoState::Streaming => "streaming",
             ServoState::Stopping => "stopping",
             ServoState::Fault { .. } => "fault",
             ServoState::EmergencyStop => "emergency-stop",
@@ -78,6 +84,7 @@ impl ServoState {
             ServoState::Calibrating
                 | ServoState::Holding
                 | ServoState::Moving
+                | ServoState::Streaming
                 | ServoState::Stopping
         )
     }
@@ -95,6 +102,11 @@ pub enum Command {
     SetController(Box<dyn Controller>),
     /// Leave a fault or emergency stop.
     Reset,
+    /// Run the power-on calibration (only when powered off); the outcome arrives on the
+    /// handle ([`ServoHandle::take_calibration`]).
+    Calibrate(Box<CalibrationOptions>),
+    /// Start following the teleoperation stream (only when holding); see [`StreamTarget`].
+    StartStream,
 }
 
 /// Why a command was not accepted.
@@ -116,6 +128,133 @@ pub enum Rejection {
     },
     /// Nothing to reset.
     NothingToReset,
+    /// Calibration asked for while calibrated (reset a fault that loses calibration, or
+    /// power-cycle, to calibrate again).
+    AlreadyCalibrated,
+    /// The command does not fit the current motion (e.g. a trajectory while teleoperating).
+    Busy {
+        /// The state the loop was in.
+        state: &'static str,
+    },
+}
+
+/// Why the last motion (trajectory or stream) ended before its end, or that it did not.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(rename_all = "kebab-case", tag = "cause")]
+pub enum StopCause {
+    /// A Stop or Hold command.
+    Requested,
+    /// The commanding node's heartbeat stopped during a trajectory.
+    HeartbeatLost {
+        /// Silence that triggered it (s).
+        silent_s: f64,
+    },
+    /// No fresh teleoperation command within the dead-man time.
+    DeadmanTimeout {
+        /// The dead-man time (s).
+        timeout_s: f64,
+    },
+    /// A supervisor fault.
+    Fault {
+        /// The reason.
+        reason: FaultReason,
+    },
+}
+
+/// One teleoperation command as the loop reads it: the desired twist of the tool point in base
+/// axes. A new `sequence` number marks it fresh; the loop stops when it stays the same for
+/// longer than the dead-man time.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StreamTarget {
+    /// Increases with every command written.
+    pub sequence: u64,
+    /// Linear velocity (m/s) then angular velocity (rad/s), base axes.
+    pub twist: [f64; 6],
+}
+
+/// Figures of the current or last motion, accumulated tick by tick from the moment a
+/// trajectory or stream is accepted until the loop holds again (so a controlled stop is
+/// included). Plain data: updating it never allocates.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct MotionStats {
+    /// Increases with every accepted motion; 0 before the first.
+    pub motion_id: u64,
+    /// Whether the motion is still running (moving, streaming or stopping).
+    pub active: bool,
+    /// Ticks accumulated.
+    pub ticks: u64,
+    /// Arm time at the start (s).
+    pub start_t_s: f64,
+    /// Time from start to the last accumulated tick (s).
+    pub duration_s: f64,
+    /// Sum of squared tracking errors q_des - q (rad^2), for the RMS.
+    pub sum_sq_error_rad2: [f64; N_JOINTS],
+    /// Largest |q_des - q| (rad).
+    pub max_error_rad: [f64; N_JOINTS],
+    /// Sum of squared commanded torques (N^2 m^2), for the RMS.
+    pub sum_sq_torque_nm2: [f64; N_JOINTS],
+    /// Largest |tau| (N m).
+    pub max_torque_nm: [f64; N_JOINTS],
+    /// Mechanical work of the actuators, `int |tau . qd| dt` (J).
+    pub energy_j: f64,
+    /// Smallest distance of a measured angle to its soft limit (rad).
+    pub min_position_margin_rad: [f64; N_JOINTS],
+    /// Largest |qd| as a fraction of the velocity limit.
+    pub max_velocity_fraction: [f64; N_JOINTS],
+    /// Largest |tau| as a fraction of the torque limit.
+    pub max_torque_fraction: [f64; N_JOINTS],
+    /// Largest tick start lateness (us); 0 when not measured against the wall clock.
+    pub max_lateness_us: f64,
+    /// Largest tick compute time (us).
+    pub max_compute_us: f64,
+    /// Sum of tick compute times (us), for the mean.
+    pub sum_compute_us: f64,
+    /// Ticks that started later than the miss threshold.
+    pub deadline_misses: u64,
+    /// Why it ended early, if it did.
+    pub stop_cause: Option<StopCause>,
+}
+
+impl MotionStats {
+    fn empty() -> Self {
+        Self {
+            motion_id: 0,
+            active: false,
+            ticks: 0,
+            start_t_s: 0.0,
+            duration_s: 0.0,
+            sum_sq_error_rad2: [0.0; N_JOINTS],
+            max_error_rad: [0.0; N_JOINTS],
+            sum_sq_torque_nm2: [0.0; N_JOINTS],
+            max_torque_nm: [0.0; N_JOINTS],
+            energy_j: 0.0,
+            min_position_margin_rad: [f64::INFINITY; N_JOINTS],
+            max_velocity_fraction: [0.0; N_JOINTS],
+            max_torque_fraction: [0.0; N_JOINTS],
+            max_lateness_us: 0.0,
+            max_compute_us: 0.0,
+            sum_compute_us: 0.0,
+            deadline_misses: 0,
+            stop_cause: None,
+        }
+    }
+
+    /// RMS tracking error per joint (rad).
+    pub fn rms_error_rad(&self) -> [f64; N_JOINTS] {
+        let n = self.ticks.max(1) as f64;
+        self.sum_sq_error_rad2.map(|s| (s / n).sqrt())
+    }
+
+    /// RMS torque per joint (N m).
+    pub fn rms_torque_nm(&self) -> [f64; N_JOINTS] {
+        let n = self.ticks.max(1) as f64;
+        self.sum_sq_torque_nm2.map(|s| (s / n).sqrt())
+    }
+
+    /// Mean tick compute time (us).
+    pub fn mean_compute_us(&self) -> f64 {
+        self.sum_compute_us / self.ticks.max(1) as f64
+    }
 }
 
 /// Loop settings.
@@ -137,6 +276,17 @@ pub struct ServoConfig {
     pub miss_threshold_us: f64,
     /// Time constant of the bumpless transfer between controllers (s).
     pub bumpless_time_constant_s: f64,
+    /// When set, a trajectory runs only while the commanding node's heartbeat
+    /// ([`ServoHandle::heartbeat`]) keeps beating: silence for this long stops it (s).
+    pub heartbeat_timeout_s: Option<f64>,
+    /// Teleoperation dead-man time: no fresh stream command for this long stops the arm (s).
+    pub deadman_s: f64,
+    /// Teleoperation joint speed as a fraction of the supervisor's velocity limits.
+    pub stream_speed_fraction: f64,
+    /// Teleoperation joint acceleration as a fraction of the supervisor's limits.
+    pub stream_acceleration_fraction: f64,
+    /// Teleoperation keeps this far inside the soft joint limits (rad).
+    pub stream_limit_margin_rad: f64,
 }
 
 impl Default for ServoConfig {
@@ -150,6 +300,11 @@ impl Default for ServoConfig {
             log_capacity: 1 << 16,
             miss_threshold_us: 200.0,
             bumpless_time_constant_s: 0.1,
+            heartbeat_timeout_s: None,
+            deadman_s: 0.1,
+            stream_speed_fraction: 0.25,
+            stream_acceleration_fraction: 0.25,
+            stream_limit_margin_rad: 0.05,
         }
     }
 }
@@ -159,6 +314,26 @@ impl Default for ServoConfig {
 pub struct ServoHandle {
     commands: rtrb::Producer<Command>,
     retired: rtrb::Consumer<Retired>,
+    calibrations: rtrb::Consumer<Result<CalibrationReport, CalibrationError>>,
+    stream: triple_buffer::Input<StreamTarget>,
+    stream_sequence: u64,
+    heartbeat: Heartbeat,
+}
+
+/// The heartbeat of the node commanding trajectories: cheap to clone and to beat from any
+/// thread (one atomic increment); the loop only reads it.
+#[derive(Debug, Clone, Default)]
+pub struct Heartbeat(Arc<AtomicU64>);
+
+impl Heartbeat {
+    /// One beat.
+    pub fn beat(&self) {
+        self.0.fetch_add(1, Ordering::Relaxed);
+    }
+
+    fn count(&self) -> u64 {
+        self.0.load(Ordering::Relaxed)
+    }
 }
 
 enum Retired {
@@ -180,6 +355,26 @@ impl ServoHandle {
         while let Ok(r) = self.retired.pop() {
             drop(r);
         }
+    }
+
+    /// The outcome of a calibration asked for with [`Command::Calibrate`], once it is done.
+    pub fn take_calibration(&mut self) -> Option<Result<CalibrationReport, CalibrationError>> {
+        self.calibrations.pop().ok()
+    }
+
+    /// Writes a fresh teleoperation command (twist of the tool point in base axes: m/s, then
+    /// rad/s). Values must be finite; the caller validates them.
+    pub fn stream(&mut self, twist: [f64; 6]) {
+        self.stream_sequence += 1;
+        self.stream.write(StreamTarget {
+            sequence: self.stream_sequence,
+            twist,
+        });
+    }
+
+    /// The heartbeat the loop watches (see [`ServoConfig::heartbeat_timeout_s`]).
+    pub fn heartbeat(&self) -> Heartbeat {
+        self.heartbeat.clone()
     }
 }
 
@@ -209,6 +404,13 @@ pub struct Status {
     /// Retired trajectories or controllers the loop had to free itself because nobody collected
     /// them from the handle (each a heap free inside a tick).
     pub freed_in_loop: u64,
+    /// Commands taken from the queue so far (accepted or rejected): a sender compares it with
+    /// `rejected_commands` to learn the fate of its command.
+    pub commands_handled: u64,
+    /// The current or last motion.
+    pub motion: MotionStats,
+    /// Log records dropped so far because the ring was full.
+    pub log_dropped: u64,
 }
 
 /// Below this measured speed the direction (and level, up to breakaway) of friction is
@@ -290,6 +492,7 @@ pub struct ServoLoop<A: ArmIo + CycleClock> {
     stop_rate_per_s: f64,
     stop_deadline_s: f64,
     stop_fault: Option<FaultReason>,
+    stop_from_qd: JointVector,
     hold: Setpoint,
     last_qdd_des: Option<JointVector>,
     saturation_s: [f64; N_JOINTS],
@@ -320,6 +523,19 @@ pub struct ServoLoop<A: ArmIo + CycleClock> {
     last_rejection: Option<Rejection>,
     rejected_commands: u64,
     dropped_retired: u64,
+    commands_handled: u64,
+    calibration_request: Option<CalibrationOptions>,
+    calibrations: rtrb::Producer<Result<CalibrationReport, CalibrationError>>,
+    stream: triple_buffer::Output<StreamTarget>,
+    stream_sequence: u64,
+    stream_stale_s: f64,
+    heartbeat: Heartbeat,
+    heartbeat_seen: u64,
+    heartbeat_silent_s: f64,
+    motion: MotionStats,
+    pending_stop_cause: Option<StopCause>,
+    last_lateness_us: f64,
+    last_missed: bool,
 }
 
 fn arr(v: &JointVector) -> [f64; N_JOINTS] {
@@ -348,6 +564,9 @@ impl<A: ArmIo + CycleClock> ServoLoop<A> {
         let (log, drain) = log_ring(config.log_capacity, config.log.clone())?;
         let (command_tx, commands) = rtrb::RingBuffer::new(64);
         let (retired, retired_rx) = rtrb::RingBuffer::new(64);
+        let (calibrations, calibrations_rx) = rtrb::RingBuffer::new(4);
+        let (stream_tx, stream) = triple_buffer::triple_buffer(&StreamTarget::default());
+        let heartbeat = Heartbeat::default();
         let period_ns = (1e9 / config.rate_hz).round() as u64;
         let now = arm.now_ns();
         Ok(Self {
@@ -372,6 +591,7 @@ impl<A: ArmIo + CycleClock> ServoLoop<A> {
             stop_rate_per_s: 0.0,
             stop_deadline_s: 0.0,
             stop_fault: None,
+            stop_from_qd: JointVector::zeros(),
             hold: Setpoint::rest(JointVector::zeros()),
             last_qdd_des: None,
             saturation_s: [0.0; N_JOINTS],
@@ -383,7 +603,24 @@ impl<A: ArmIo + CycleClock> ServoLoop<A> {
             handle: Some(ServoHandle {
                 commands: command_tx,
                 retired: retired_rx,
+                calibrations: calibrations_rx,
+                stream: stream_tx,
+                stream_sequence: 0,
+                heartbeat: heartbeat.clone(),
             }),
+            commands_handled: 0,
+            calibration_request: None,
+            calibrations,
+            stream,
+            stream_sequence: 0,
+            stream_stale_s: 0.0,
+            heartbeat,
+            heartbeat_seen: 0,
+            heartbeat_silent_s: 0.0,
+            motion: MotionStats::empty(),
+            pending_stop_cause: None,
+            last_lateness_us: 0.0,
+            last_missed: false,
             ticks: 0,
             last_timestamp_ns: None,
             period_ns,
@@ -463,6 +700,9 @@ impl<A: ArmIo + CycleClock> ServoLoop<A> {
             last_rejection: self.last_rejection,
             rejected_commands: self.rejected_commands,
             freed_in_loop: self.dropped_retired,
+            commands_handled: self.commands_handled,
+            motion: self.motion,
+            log_dropped: self.log.dropped(),
         }
     }
 
@@ -588,7 +828,7 @@ impl<A: ArmIo + CycleClock> ServoLoop<A> {
         }
     }
 
-    fn wait_next_tick(&mut self) {
+    pub(crate) fn wait_next_tick(&mut self) {
         self.deadline_ns += self.period_ns;
         // After a stall of more than a period, skip the deadlines that passed (counting them as
         // misses) instead of running the ticks back to back: the controller uses the measured
@@ -610,6 +850,7 @@ impl<A: ArmIo + CycleClock> ServoLoop<A> {
     pub fn run_ticks(&mut self, n: u64) {
         for _ in 0..n {
             self.tick();
+            self.service_calibration();
             self.wait_next_tick();
         }
     }
@@ -625,6 +866,7 @@ impl<A: ArmIo + CycleClock> ServoLoop<A> {
         let n = (max_seconds * self.config.rate_hz).round() as u64;
         for _ in 0..n {
             self.tick();
+            self.service_calibration();
             self.wait_next_tick();
             if done(self) {
                 return true;
@@ -649,6 +891,7 @@ impl<A: ArmIo + CycleClock> ServoLoop<A> {
     }
 
     fn handle_command(&mut self, command: Command) {
+        self.commands_handled += 1;
         let in_fault = matches!(
             self.state,
             ServoState::Fault { .. } | ServoState::EmergencyStop
@@ -664,6 +907,11 @@ impl<A: ArmIo + CycleClock> ServoLoop<A> {
                 if self.state == ServoState::Stopping {
                     return self.reject(Rejection::InFault);
                 }
+                if self.state == ServoState::Streaming {
+                    return self.reject(Rejection::Busy {
+                        state: self.state.name(),
+                    });
+                }
                 let start = trajectory.sample(0.0).q;
                 for i in 0..N_JOINTS {
                     let d = (start[i] - self.setpoint.q[i]).abs();
@@ -678,7 +926,13 @@ impl<A: ArmIo + CycleClock> ServoLoop<A> {
                 self.trajectory = Some(trajectory);
                 self.path_time_s = 0.0;
                 self.path_rate = 1.0;
+                if self.state == ServoState::Moving {
+                    self.end_motion(Some(StopCause::Requested));
+                }
                 self.state = ServoState::Moving;
+                self.heartbeat_seen = self.heartbeat.count();
+                self.heartbeat_silent_s = 0.0;
+                self.start_motion();
             }
             Command::Hold => {
                 if in_fault {
@@ -687,15 +941,45 @@ impl<A: ArmIo + CycleClock> ServoLoop<A> {
                 if matches!(self.state, ServoState::PoweredOff | ServoState::Calibrating) {
                     return self.reject(Rejection::NotCalibrated);
                 }
-                if self.state == ServoState::Moving {
+                if matches!(self.state, ServoState::Moving | ServoState::Streaming) {
+                    self.pending_stop_cause = Some(StopCause::Requested);
                     self.begin_stop(None);
                 }
             }
             Command::Stop => {
-                if self.state == ServoState::Moving {
+                if matches!(self.state, ServoState::Moving | ServoState::Streaming) {
+                    self.pending_stop_cause = Some(StopCause::Requested);
                     self.begin_stop(None);
                 }
             }
+            Command::Calibrate(options) => match self.state {
+                ServoState::PoweredOff => self.calibration_request = Some(*options),
+                ServoState::Fault { .. } | ServoState::EmergencyStop => {
+                    self.reject(Rejection::InFault)
+                }
+                ServoState::Calibrating => self.reject(Rejection::Busy {
+                    state: self.state.name(),
+                }),
+                _ => self.reject(Rejection::AlreadyCalibrated),
+            },
+            Command::StartStream => match self.state {
+                ServoState::Holding => {
+                    self.stream_sequence = self.stream.read().sequence;
+                    self.stream_stale_s = 0.0;
+                    self.state = ServoState::Streaming;
+                    self.start_motion();
+                }
+                ServoState::Streaming => {}
+                ServoState::Fault { .. } | ServoState::EmergencyStop => {
+                    self.reject(Rejection::InFault)
+                }
+                ServoState::PoweredOff | ServoState::Calibrating => {
+                    self.reject(Rejection::NotCalibrated)
+                }
+                ServoState::Moving | ServoState::Stopping => self.reject(Rejection::Busy {
+                    state: self.state.name(),
+                }),
+            },
             Command::SetController(controller) => {
                 let old = std::mem::replace(&mut self.controller, controller);
                 self.controller.reset();
@@ -756,13 +1040,21 @@ impl<A: ArmIo + CycleClock> ServoLoop<A> {
     fn begin_stop(&mut self, reason: Option<FaultReason>) {
         let now = self.last_timestamp_ns.unwrap_or(0) as f64 * 1e-9;
         let mut duration: f64 = 0.02;
-        if self.trajectory.is_some() && self.state == ServoState::Moving {
+        if matches!(self.state, ServoState::Moving | ServoState::Streaming) {
             for i in 0..N_JOINTS {
                 let a =
                     self.limits.max_acceleration_rad_s2[i] * self.limits.stop_deceleration_fraction;
                 duration = duration.max(self.setpoint.qd[i].abs() / a);
             }
         }
+        // Without a path (teleoperation) the stop scales the velocity it started from down to
+        // zero, so the tool keeps its direction while it slows.
+        self.stop_from_qd = if self.trajectory.is_some() {
+            JointVector::zeros()
+        } else {
+            self.setpoint.qd
+        };
+        self.path_rate = 1.0;
         self.stop_rate_per_s = 1.0 / duration;
         self.stop_deadline_s = now + duration + self.limits.stop_timeout_margin_s;
         self.stop_fault = reason;
@@ -815,7 +1107,7 @@ impl<A: ArmIo + CycleClock> ServoLoop<A> {
     }
 
     /// One tick; the caller then waits for the next deadline (see [`ServoLoop::run_ticks`]).
-    fn tick(&mut self) {
+    pub(crate) fn tick(&mut self) {
         let tick_start = Instant::now();
         let lateness = self.lateness_us(tick_start);
         let missed = self.stats.record_lateness(lateness);
@@ -877,6 +1169,9 @@ impl<A: ArmIo + CycleClock> ServoLoop<A> {
         };
         self.push_log(inputs.timestamp_ns, lateness, fault_name);
         self.ticks += 1;
+        self.last_lateness_us = lateness;
+        self.last_missed = missed;
+        self.account_motion(now, dt);
         self.last_compute_us = tick_start.elapsed().as_secs_f64() * 1e6;
         self.stats.compute.record(self.last_compute_us);
     }
@@ -950,7 +1245,12 @@ impl<A: ArmIo + CycleClock> ServoLoop<A> {
                         qdd: s.qdd * (rate * rate) + s.qd * rate_dot,
                     };
                 } else {
-                    self.setpoint = Setpoint::rest(self.setpoint.q);
+                    let qd = self.stop_from_qd * rate;
+                    self.setpoint = Setpoint {
+                        q: self.setpoint.q + (self.setpoint.qd + qd) * (0.5 * dt),
+                        qd,
+                        qdd: self.stop_from_qd * rate_dot,
+                    };
                 }
                 let at_rest = rate == 0.0 && self.qd.amax() < 0.02;
                 if at_rest {
@@ -969,8 +1269,173 @@ impl<A: ArmIo + CycleClock> ServoLoop<A> {
                     self.state = ServoState::Fault { reason };
                 }
             }
+            ServoState::Streaming => self.advance_stream(dt),
             ServoState::Holding => self.setpoint = self.hold,
             _ => {}
+        }
+        if self.state == ServoState::Moving {
+            if let Some(timeout_s) = self.config.heartbeat_timeout_s {
+                let count = self.heartbeat.count();
+                if count != self.heartbeat_seen {
+                    self.heartbeat_seen = count;
+                    self.heartbeat_silent_s = 0.0;
+                } else {
+                    self.heartbeat_silent_s += dt;
+                    if self.heartbeat_silent_s > timeout_s {
+                        self.pending_stop_cause = Some(StopCause::HeartbeatLost {
+                            silent_s: self.heartbeat_silent_s,
+                        });
+                        self.begin_stop(None);
+                    }
+                }
+            }
+        }
+    }
+
+    /// Teleoperation: the stream's twist through the singularity-robust inverse Jacobian at the
+    /// setpoint, scaled (keeping its direction) to the stream's speed limits, slowed near the
+    /// soft joint limits so that braking at the stream's acceleration stops short of them, and
+    /// reached under the stream's acceleration limits. A stale stream is a controlled stop.
+    fn advance_stream(&mut self, dt: f64) {
+        let target = *self.stream.read();
+        if target.sequence != self.stream_sequence {
+            self.stream_sequence = target.sequence;
+            self.stream_stale_s = 0.0;
+        } else {
+            self.stream_stale_s += dt;
+        }
+        if self.stream_stale_s > self.config.deadman_s {
+            self.pending_stop_cause = Some(StopCause::DeadmanTimeout {
+                timeout_s: self.config.deadman_s,
+            });
+            self.begin_stop(None);
+            return;
+        }
+        let twist = nalgebra::Vector6::from(target.twist);
+        let solution = self.model.joint_velocities(
+            &self.setpoint.q,
+            &twist,
+            TwistFrame::Base,
+            DampingOptions::default(),
+        );
+        let l = &self.limits;
+        let mut speed_scale: f64 = 1.0;
+        let mut accel = [0.0; N_JOINTS];
+        for i in 0..N_JOINTS {
+            let vmax = l.max_velocity_rad_s[i] * self.config.stream_speed_fraction;
+            let v = solution.qd[i].abs();
+            if v > vmax {
+                speed_scale = speed_scale.min(vmax / v);
+            }
+            accel[i] = l.max_acceleration_rad_s2[i] * self.config.stream_acceleration_fraction;
+        }
+        let qd_goal = solution.qd * speed_scale;
+        let change = qd_goal - self.setpoint.qd;
+        let mut accel_scale: f64 = 1.0;
+        for i in 0..N_JOINTS {
+            let most = accel[i] * dt;
+            if change[i].abs() > most {
+                accel_scale = accel_scale.min(most / change[i].abs());
+            }
+        }
+        let mut qd = self.setpoint.qd + change * accel_scale;
+        let margin = self.config.stream_limit_margin_rad;
+        let mut q = self.setpoint.q;
+        for i in 0..N_JOINTS {
+            let (low, high) = (l.lower_rad[i] + margin, l.upper_rad[i] - margin);
+            // Braking at `accel` from the speed allowed here stops before the limit: the speed
+            // is capped on the braking curve sqrt(2 a d), d the room left after this tick.
+            let q_next = self.setpoint.q[i] + 0.5 * (self.setpoint.qd[i] + qd[i]) * dt;
+            let up = (2.0 * accel[i] * (high - q_next).max(0.0)).sqrt();
+            let down = (2.0 * accel[i] * (q_next - low).max(0.0)).sqrt();
+            qd[i] = qd[i].clamp(-down, up);
+            q[i] = (self.setpoint.q[i] + 0.5 * (self.setpoint.qd[i] + qd[i]) * dt).clamp(low, high);
+        }
+        self.setpoint = Setpoint {
+            q,
+            qdd: (qd - self.setpoint.qd) / dt,
+            qd,
+        };
+    }
+
+    fn start_motion(&mut self) {
+        let now = self.last_timestamp_ns.unwrap_or(0) as f64 * 1e-9;
+        self.pending_stop_cause = None;
+        self.motion = MotionStats {
+            motion_id: self.motion.motion_id + 1,
+            active: true,
+            start_t_s: now,
+            ..MotionStats::empty()
+        };
+    }
+
+    fn end_motion(&mut self, cause: Option<StopCause>) {
+        self.motion.active = false;
+        self.motion.stop_cause = cause;
+        self.pending_stop_cause = None;
+    }
+
+    /// Adds this tick to the motion's figures, or closes them when the motion is over.
+    fn account_motion(&mut self, now: f64, dt: f64) {
+        if !self.motion.active {
+            return;
+        }
+        match self.state {
+            ServoState::Moving | ServoState::Streaming | ServoState::Stopping => {}
+            ServoState::Fault { reason } => {
+                return self.end_motion(Some(StopCause::Fault { reason }));
+            }
+            ServoState::EmergencyStop => {
+                return self.end_motion(Some(StopCause::Fault {
+                    reason: FaultReason::EmergencyStop,
+                }));
+            }
+            _ => {
+                let cause = self.pending_stop_cause.take();
+                return self.end_motion(cause);
+            }
+        }
+        let l = &self.limits;
+        let m = &mut self.motion;
+        m.ticks += 1;
+        m.duration_s = now - m.start_t_s;
+        let mut power = 0.0;
+        for i in 0..N_JOINTS {
+            let e = self.setpoint.q[i] - self.q[i];
+            m.sum_sq_error_rad2[i] += e * e;
+            m.max_error_rad[i] = m.max_error_rad[i].max(e.abs());
+            let tau = self.tau[i];
+            m.sum_sq_torque_nm2[i] += tau * tau;
+            m.max_torque_nm[i] = m.max_torque_nm[i].max(tau.abs());
+            power += tau * self.qd[i];
+            let margin = (self.q[i] - l.lower_rad[i]).min(l.upper_rad[i] - self.q[i]);
+            m.min_position_margin_rad[i] = m.min_position_margin_rad[i].min(margin);
+            m.max_velocity_fraction[i] =
+                m.max_velocity_fraction[i].max(self.qd[i].abs() / l.max_velocity_rad_s[i]);
+            m.max_torque_fraction[i] = m.max_torque_fraction[i].max(tau.abs() / l.max_torque_nm[i]);
+        }
+        m.energy_j += power.abs() * dt;
+        m.max_lateness_us = m.max_lateness_us.max(self.last_lateness_us);
+        m.max_compute_us = m.max_compute_us.max(self.last_compute_us);
+        m.sum_compute_us += self.last_compute_us;
+        if self.last_missed {
+            m.deadline_misses += 1;
+        }
+    }
+
+    /// Handles a command from the loop's own thread (bypassing the queue), e.g. the stop at
+    /// shutdown.
+    pub(crate) fn push_own_command(&mut self, command: Command) {
+        self.handle_command(command);
+    }
+
+    /// Runs a calibration asked for with [`Command::Calibrate`] (between ticks, in the loop's
+    /// timing) and queues its outcome for [`ServoHandle::take_calibration`].
+    pub fn service_calibration(&mut self) {
+        if let Some(options) = self.calibration_request.take() {
+            let outcome = self.calibrate(options);
+            // A full queue means nobody asked for four results: the newest is dropped.
+            let _ = self.calibrations.push(outcome);
         }
     }
 
