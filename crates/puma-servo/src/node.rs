@@ -85,7 +85,10 @@ impl ServoThread {
                 while !stop_flag.load(Ordering::Acquire) {
                     servo.tick();
                     status_in.write(servo.status());
-                    servo.service_calibration();
+                    if servo.calibration_pending() {
+                        servo.service_calibration();
+                        status_in.write(servo.status());
+                    }
                     servo.wait_next_tick();
                 }
                 servo.begin_shutdown_stop();

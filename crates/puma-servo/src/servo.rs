@@ -953,7 +953,11 @@ impl<A: ArmIo + CycleClock> ServoLoop<A> {
                 }
             }
             Command::Calibrate(options) => match self.state {
-                ServoState::PoweredOff => self.calibration_request = Some(*options),
+                ServoState::PoweredOff => {
+                    self.calibration_request = Some(*options);
+                    // Published as calibrating from this tick on.
+                    self.state = ServoState::Calibrating;
+                }
                 ServoState::Fault { .. } | ServoState::EmergencyStop => {
                     self.reject(Rejection::InFault)
                 }
@@ -1139,11 +1143,14 @@ impl<A: ArmIo + CycleClock> ServoLoop<A> {
         self.measure(&inputs, dt);
         self.check_inputs(&inputs, missed);
         self.advance_setpoint(dt, now);
-        if self.state.drives_arm() {
+        // A calibration asked for this tick runs after it, on its own; until then the arm stays
+        // switched off.
+        let drives = |s: &Self| s.state.drives_arm() && s.calibration_request.is_none();
+        if drives(self) {
             self.supervise(&inputs, dt);
         }
 
-        let outputs = if self.state.drives_arm() {
+        let outputs = if drives(self) {
             self.control(dt, now);
             RawOutputs {
                 dac_codes: self.dac,
@@ -1427,6 +1434,11 @@ impl<A: ArmIo + CycleClock> ServoLoop<A> {
     /// shutdown.
     pub(crate) fn push_own_command(&mut self, command: Command) {
         self.handle_command(command);
+    }
+
+    /// Whether a calibration asked for by command waits to run.
+    pub fn calibration_pending(&self) -> bool {
+        self.calibration_request.is_some()
     }
 
     /// Runs a calibration asked for with [`Command::Calibrate`] (between ticks, in the loop's

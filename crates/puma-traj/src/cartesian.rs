@@ -30,7 +30,7 @@ use puma_model::{IkError, JointVector, Model, Pose, TwistFrame, N_JOINTS};
 use thiserror::Error;
 
 use crate::knots::{Knot, KnotFile};
-use crate::plan::{cubic_coefficients, plan, PlanError, PlanOptions};
+use crate::plan::{cubic_coefficients, plan, PlanError, PlanOptions, SegmentsError};
 use crate::{Setpoint, Trajectory};
 
 /// Largest joint step allowed between consecutive samples (rad).
@@ -346,4 +346,92 @@ pub fn plan_cartesian_line(
         samples,
         knot_times_s: times,
     })
+}
+
+/// A joint trajectory through timed samples of position and velocity, cubic Hermite between
+/// them: the joint-space form of a [`SampledTrajectory`] (what is sent over the network).
+#[derive(Debug, Clone, PartialEq)]
+pub struct HermitePath {
+    times_s: Vec<f64>,
+    q: Vec<JointVector>,
+    qd: Vec<JointVector>,
+}
+
+impl HermitePath {
+    /// From samples `(t (s), q (rad), qd (rad/s))`, times from 0 and increasing.
+    pub fn new(samples: &[(f64, JointVector, JointVector)]) -> Result<Self, SegmentsError> {
+        if samples.len() < 2 {
+            return Err(SegmentsError::Arity {
+                times: samples.len(),
+                segments: samples.len().saturating_sub(1),
+            });
+        }
+        for (index, (t, q, qd)) in samples.iter().enumerate() {
+            if !t.is_finite() {
+                return Err(SegmentsError::NotFinite {
+                    what: "sample time",
+                    index,
+                });
+            }
+            if q.iter().chain(qd.iter()).any(|v| !v.is_finite()) {
+                return Err(SegmentsError::NotFinite {
+                    what: "joint value of sample",
+                    index,
+                });
+            }
+            let ok = if index == 0 {
+                *t == 0.0
+            } else {
+                *t > samples[index - 1].0
+            };
+            if !ok {
+                return Err(SegmentsError::NotIncreasing { index, t_s: *t });
+            }
+        }
+        Ok(Self {
+            times_s: samples.iter().map(|s| s.0).collect(),
+            q: samples.iter().map(|s| s.1).collect(),
+            qd: samples.iter().map(|s| s.2).collect(),
+        })
+    }
+
+    /// The samples `(t, q, qd)`.
+    pub fn samples(&self) -> impl Iterator<Item = (f64, JointVector, JointVector)> + '_ {
+        (0..self.times_s.len()).map(|i| (self.times_s[i], self.q[i], self.qd[i]))
+    }
+}
+
+impl From<&SampledTrajectory> for HermitePath {
+    fn from(t: &SampledTrajectory) -> Self {
+        Self {
+            times_s: t.samples.iter().map(|s| s.t_s).collect(),
+            q: t.samples.iter().map(|s| s.q).collect(),
+            qd: t.samples.iter().map(|s| s.qd).collect(),
+        }
+    }
+}
+
+impl Trajectory for HermitePath {
+    fn duration_s(&self) -> f64 {
+        self.times_s[self.times_s.len() - 1]
+    }
+
+    fn sample(&self, t_s: f64) -> Setpoint {
+        let t = if t_s.is_nan() { 0.0 } else { t_s.max(0.0) };
+        let n = self.times_s.len();
+        if t >= self.times_s[n - 1] {
+            return Setpoint::rest(self.q[n - 1]);
+        }
+        let i = self.times_s.partition_point(|&s| s <= t).clamp(1, n - 1);
+        let h = self.times_s[i] - self.times_s[i - 1];
+        let tau = t - self.times_s[i - 1];
+        let mut sp = Setpoint::rest(JointVector::zeros());
+        for j in 0..N_JOINTS {
+            let c = cubic_coefficients(self.q[i - 1][j], self.qd[i - 1][j], self.q[i][j], self.qd[i][j], h);
+            sp.q[j] = c[0] + tau * (c[1] + tau * (c[2] + tau * c[3]));
+            sp.qd[j] = c[1] + tau * (2.0 * c[2] + tau * 3.0 * c[3]);
+            sp.qdd[j] = 2.0 * c[2] + tau * 6.0 * c[3];
+        }
+        sp
+    }
 }

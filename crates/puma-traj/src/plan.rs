@@ -189,7 +189,86 @@ pub struct KnotTrajectory {
     end_q: JointVector,
 }
 
+/// Why segments do not make a trajectory.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum SegmentsError {
+    /// Fewer than two knot times, or not one more time than segments.
+    #[error("{times} knot times for {segments} segments: expected at least 2 times and one more time than segments")]
+    Arity {
+        /// Times given.
+        times: usize,
+        /// Segments given.
+        segments: usize,
+    },
+    /// A time or coefficient is NaN or infinite.
+    #[error("{what} {index} is not finite")]
+    NotFinite {
+        /// "knot time" or "coefficient of segment".
+        what: &'static str,
+        /// 0-based index.
+        index: usize,
+    },
+    /// Times do not start at 0 and increase.
+    #[error("knot time {index} ({t_s} s) does not increase from the one before (times must start at 0 and increase)")]
+    NotIncreasing {
+        /// 0-based index.
+        index: usize,
+        /// The time (s).
+        t_s: f64,
+    },
+}
+
 impl KnotTrajectory {
+    /// A trajectory from knot times (s, from 0, increasing) and per segment and joint the
+    /// coefficients `c0..c5` of `q(tau) = sum c_k tau^k` (as [`KnotTrajectory::segment_coefficients`]
+    /// gives them), e.g. received over the network.
+    pub fn from_segments(
+        times_s: Vec<f64>,
+        coefficients: Vec<[[f64; 6]; N_JOINTS]>,
+    ) -> Result<Self, SegmentsError> {
+        if times_s.len() < 2 || times_s.len() != coefficients.len() + 1 {
+            return Err(SegmentsError::Arity {
+                times: times_s.len(),
+                segments: coefficients.len(),
+            });
+        }
+        for (index, &t) in times_s.iter().enumerate() {
+            if !t.is_finite() {
+                return Err(SegmentsError::NotFinite {
+                    what: "knot time",
+                    index,
+                });
+            }
+            let previous_ok = if index == 0 {
+                t == 0.0
+            } else {
+                t > times_s[index - 1]
+            };
+            if !previous_ok {
+                return Err(SegmentsError::NotIncreasing { index, t_s: t });
+            }
+        }
+        for (index, c) in coefficients.iter().enumerate() {
+            if c.iter().flatten().any(|v| !v.is_finite()) {
+                return Err(SegmentsError::NotFinite {
+                    what: "coefficient of segment",
+                    index,
+                });
+            }
+        }
+        let n = coefficients.len();
+        let h = times_s[n] - times_s[n - 1];
+        let end_q = JointVector::from_fn(|j, _| {
+            let k = &coefficients[n - 1][j];
+            k[0] + h * (k[1] + h * (k[2] + h * (k[3] + h * (k[4] + h * k[5]))))
+        });
+        Ok(Self {
+            times_s,
+            coefficients,
+            end_q,
+        })
+    }
+
     /// Knot times (s).
     pub fn knot_times_s(&self) -> &[f64] {
         &self.times_s

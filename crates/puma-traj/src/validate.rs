@@ -323,3 +323,94 @@ pub fn validate(
         })
     }
 }
+
+/// Validates any trajectory by sampling it every `limits.sample_period_s` (and at its end):
+/// joint limits, velocity, acceleration and the model's rigid-body torque `rnea(q, qd, qdd)`.
+/// `knot_times_s` (increasing, may be empty) names the segment of each violation. For
+/// polynomial plans [`validate`] is the same check segment by segment.
+pub fn validate_trajectory(
+    model: &Model,
+    trajectory: &dyn crate::Trajectory,
+    knot_times_s: &[f64],
+    limits: &Limits,
+) -> Result<Peaks, ValidationError> {
+    check_limits(limits)?;
+    let mut peaks = Peaks {
+        min_q: [f64::INFINITY; N_JOINTS],
+        max_q: [f64::NEG_INFINITY; N_JOINTS],
+        ..Peaks::default()
+    };
+    let duration = trajectory.duration_s();
+    let n = (duration / limits.sample_period_s).ceil().max(0.0) as usize;
+    let (lower, upper) = (model.lower_limits(), model.upper_limits());
+    // Worst per (quantity, joint) over the whole trajectory.
+    let mut worst: [[Option<(f64, Violation)>; N_JOINTS]; 4] = [[None; N_JOINTS]; 4];
+    for k in 0..=n {
+        let t = (k as f64 * limits.sample_period_s).min(duration);
+        let s = trajectory.sample(t);
+        let torque = model.rnea(&s.q, &s.qd, &s.qdd);
+        let segment = knot_times_s
+            .partition_point(|&kt| kt <= t)
+            .saturating_sub(1)
+            .min(knot_times_s.len().saturating_sub(2));
+        let at_knot = knot_times_s.iter().position(|&kt| (kt - t).abs() < 1e-12);
+        peaks.samples += 1;
+        for j in 0..N_JOINTS {
+            peaks.min_q[j] = peaks.min_q[j].min(s.q[j]);
+            peaks.max_q[j] = peaks.max_q[j].max(s.q[j]);
+            for (peak, v) in [
+                (&mut peaks.velocity[j], s.qd[j]),
+                (&mut peaks.acceleration[j], s.qdd[j]),
+                (&mut peaks.torque[j], torque[j]),
+            ] {
+                if v.abs() > peak.value || v.is_nan() {
+                    *peak = Peak {
+                        value: v.abs(),
+                        signed: v,
+                        t_s: t,
+                    };
+                }
+            }
+            let mut consider = |qi: usize, quantity: Quantity, value: f64, limit: f64, excess: f64| {
+                // NaN counts as the worst excess of all.
+                let excess = if excess.is_nan() { f64::INFINITY } else { excess };
+                if excess > 0.0 && worst[qi][j].is_none_or(|(e, _)| excess > e) {
+                    worst[qi][j] = Some((
+                        excess,
+                        Violation {
+                            quantity,
+                            segment,
+                            at_knot,
+                            joint: j + 1,
+                            t_s: t,
+                            value,
+                            limit,
+                        },
+                    ));
+                }
+            };
+            if s.q[j].is_nan() || s.q[j] < lower[j] {
+                consider(0, Quantity::Position, s.q[j], lower[j], lower[j] - s.q[j]);
+            } else if s.q[j] > upper[j] {
+                consider(0, Quantity::Position, s.q[j], upper[j], s.q[j] - upper[j]);
+            }
+            for (qi, quantity, v, lim) in [
+                (1, Quantity::Velocity, s.qd[j], limits.max_velocity_rad_s[j]),
+                (2, Quantity::Acceleration, s.qdd[j], limits.max_acceleration_rad_s2[j]),
+                (3, Quantity::Torque, torque[j], limits.max_torque_nm[j]),
+            ] {
+                consider(qi, quantity, v, lim.copysign(v), v.abs() - lim);
+            }
+        }
+    }
+    let mut violations: Vec<Violation> = worst.iter().flatten().flatten().map(|(_, v)| *v).collect();
+    if violations.is_empty() {
+        Ok(peaks)
+    } else {
+        violations.sort_by(|a, b| a.t_s.total_cmp(&b.t_s).then(a.joint.cmp(&b.joint)));
+        Err(ValidationError::Exceeded {
+            violations,
+            peaks: Box::new(peaks),
+        })
+    }
+}

@@ -1,0 +1,573 @@
+//! The task executor: one thread that runs tasks one at a time from a queue.
+//!
+//! `cancel` and `stop` act at once, whatever is running: the running motion decelerates to a
+//! stop along its path within the supervisor's limits (the servo loop's controlled stop), and
+//! queued tasks are answered as cancelled. A task submitted with [`QueueMode::Preempt`] does
+//! the same to everything before it, then runs. While a trajectory it sent runs, the executor
+//! beats the control node's heartbeat; if this thread or its process dies, the heartbeat
+//! stops and the control node stops the arm by itself.
+
+use std::collections::VecDeque;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use puma_model::{JointVector, Model, N_JOINTS};
+use puma_traj::task_frame::TaskFrame;
+use puma_traj::{JointMove, Trajectory};
+use serde::{Deserialize, Serialize};
+
+use crate::error::TaskError;
+use crate::evaluation::Evaluation;
+use crate::link::ArmLink;
+use crate::planning::{plan_knots, plan_limits, validate_path, PlanReport};
+use crate::requests::{MoveTarget, QueueMode, Task, TaskRequest};
+use crate::wire::{CalibrationSummary, ControlRequest, PathSpec, API_VERSION};
+
+/// What a task returns.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TaskOutcome {
+    /// [`API_VERSION`].
+    pub version: u32,
+    /// The task's number (from 1, per executor).
+    pub task_id: u64,
+    /// The task's name.
+    pub task: String,
+    /// Whether it did what was asked.
+    pub ok: bool,
+    /// Why not.
+    pub error: Option<TaskError>,
+    /// How the motion went (motion tasks, also when they failed mid-way).
+    pub evaluation: Option<Evaluation>,
+    /// The plan (`plan`).
+    pub plan: Option<PlanReport>,
+    /// What calibration found (`calibrate`).
+    pub calibration: Option<CalibrationSummary>,
+    /// The evaluation of the move to the path's start (`follow` with `approach`).
+    pub approach: Option<Evaluation>,
+    /// Tasks cancelled (`cancel`, `stop`).
+    pub cancelled: Option<Vec<u64>>,
+    /// The servo state when the task ended.
+    pub final_state: Option<String>,
+}
+
+impl TaskOutcome {
+    fn new(task_id: u64, task: &str) -> Self {
+        Self {
+            version: API_VERSION,
+            task_id,
+            task: task.to_string(),
+            ok: true,
+            error: None,
+            evaluation: None,
+            plan: None,
+            calibration: None,
+            approach: None,
+            cancelled: None,
+            final_state: None,
+        }
+    }
+
+    fn failed(task_id: u64, task: &str, error: TaskError) -> Self {
+        Self {
+            ok: false,
+            error: Some(error),
+            ..Self::new(task_id, task)
+        }
+    }
+}
+
+/// Where a task's outcome goes.
+pub type Reply = Box<dyn FnOnce(TaskOutcome) + Send>;
+
+enum Message {
+    Submit {
+        id: u64,
+        request: TaskRequest,
+        reply: Reply,
+    },
+    Shutdown,
+}
+
+/// Tasks waiting beyond this many are refused (`busy`).
+pub const MAX_QUEUE: usize = 64;
+/// Time the arm is left to settle after a motion before the final error is measured (s).
+pub const SETTLE_S: f64 = 0.2;
+
+/// The executor: submit tasks from any thread.
+pub struct TaskExecutor {
+    tx: mpsc::Sender<Message>,
+    next_id: AtomicU64,
+    join: Option<JoinHandle<()>>,
+}
+
+impl TaskExecutor {
+    /// Starts the executor over `link`; `model` is used for planning and evaluations.
+    pub fn spawn(link: Box<dyn ArmLink>, model: Model) -> std::io::Result<Self> {
+        let (tx, rx) = mpsc::channel();
+        let join = std::thread::Builder::new()
+            .name("puma-tasks".into())
+            .spawn(move || {
+                Worker {
+                    link,
+                    model,
+                    rx,
+                    queue: VecDeque::new(),
+                    current: None,
+                    cancel_current: None,
+                    shutdown: false,
+                }
+                .run()
+            })?;
+        Ok(Self {
+            tx,
+            next_id: AtomicU64::new(1),
+            join: Some(join),
+        })
+    }
+
+    /// Submits a task; `reply` gets its outcome (for `cancel` and `stop` at once, for the
+    /// others when they end). Returns the task's number.
+    pub fn submit(&self, request: TaskRequest, reply: Reply) -> u64 {
+        let id = self.next_id.fetch_add(1, Ordering::Relaxed);
+        let name = request.task.name();
+        if let Err(mpsc::SendError(Message::Submit { reply, .. })) =
+            self.tx.send(Message::Submit { id, request, reply })
+        {
+            reply(TaskOutcome::failed(
+                id,
+                name,
+                TaskError::link("the task executor has stopped"),
+            ));
+        }
+        id
+    }
+
+    /// Runs a task and waits for its outcome.
+    pub fn run(&self, request: TaskRequest) -> TaskOutcome {
+        let (tx, rx) = mpsc::channel();
+        let name = request.task.name();
+        let id = self.submit(
+            request,
+            Box::new(move |o| {
+                let _ = tx.send(o);
+            }),
+        );
+        rx.recv().unwrap_or_else(|_| {
+            TaskOutcome::failed(id, name, TaskError::link("the task executor has stopped"))
+        })
+    }
+
+    /// Stops the executor after the running task (queued tasks are answered as cancelled).
+    pub fn shutdown(mut self) {
+        let _ = self.tx.send(Message::Shutdown);
+        if let Some(j) = self.join.take() {
+            let _ = j.join();
+        }
+    }
+}
+
+impl Drop for TaskExecutor {
+    fn drop(&mut self) {
+        let _ = self.tx.send(Message::Shutdown);
+        if let Some(j) = self.join.take() {
+            let _ = j.join();
+        }
+    }
+}
+
+struct Pending {
+    id: u64,
+    task: Task,
+    reply: Reply,
+}
+
+struct Worker {
+    link: Box<dyn ArmLink>,
+    model: Model,
+    rx: mpsc::Receiver<Message>,
+    queue: VecDeque<Pending>,
+    current: Option<(u64, &'static str)>,
+    cancel_current: Option<String>,
+    shutdown: bool,
+}
+
+/// Poll period of a running motion (the heartbeat beats at this rate).
+const POLL: Duration = Duration::from_millis(2);
+
+impl Worker {
+    fn run(mut self) {
+        while !self.shutdown {
+            if self.queue.is_empty() {
+                match self.rx.recv_timeout(Duration::from_millis(100)) {
+                    Ok(m) => self.take(m),
+                    Err(mpsc::RecvTimeoutError::Timeout) => continue,
+                    Err(mpsc::RecvTimeoutError::Disconnected) => break,
+                }
+            }
+            self.drain();
+            if self.shutdown {
+                break;
+            }
+            if let Some(p) = self.queue.pop_front() {
+                self.current = Some((p.id, p.task.name()));
+                self.cancel_current = None;
+                let outcome = self.execute(p.id, &p.task);
+                self.current = None;
+                (p.reply)(outcome);
+            }
+        }
+        for p in self.queue.drain(..) {
+            (p.reply)(TaskOutcome::failed(
+                p.id,
+                p.task.name(),
+                TaskError::cancelled("the task executor is shutting down"),
+            ));
+        }
+    }
+
+    fn drain(&mut self) {
+        while let Ok(m) = self.rx.try_recv() {
+            self.take(m);
+        }
+    }
+
+    /// Cancels `task_id` (running or queued) or, with `None`, everything; returns the tasks
+    /// cancelled.
+    fn cancel(&mut self, task_id: Option<u64>, why: &str) -> Vec<u64> {
+        let mut cancelled = Vec::new();
+        if let Some((id, _)) = self.current {
+            if task_id.is_none_or(|t| t == id) && self.cancel_current.is_none() {
+                self.cancel_current = Some(why.to_string());
+                cancelled.push(id);
+            }
+        }
+        let mut kept = VecDeque::new();
+        for p in self.queue.drain(..) {
+            if task_id.is_none_or(|t| t == p.id) {
+                cancelled.push(p.id);
+                (p.reply)(TaskOutcome::failed(
+                    p.id,
+                    p.task.name(),
+                    TaskError::cancelled(why.to_string()),
+                ));
+            } else {
+                kept.push_back(p);
+            }
+        }
+        self.queue = kept;
+        cancelled
+    }
+
+    fn take(&mut self, message: Message) {
+        let Message::Submit { id, request, reply } = message else {
+            self.shutdown = true;
+            self.cancel(None, "the task executor is shutting down");
+            return;
+        };
+        match request.task {
+            Task::Cancel { task_id } => {
+                let cancelled = self.cancel(task_id, &format!("cancelled by task {id}"));
+                let mut o = TaskOutcome::new(id, "cancel");
+                if cancelled.is_empty() {
+                    if let Some(t) = task_id {
+                        o = TaskOutcome::failed(
+                            id,
+                            "cancel",
+                            TaskError::invalid("task_id", format!("no task {t} is queued or running")),
+                        );
+                    }
+                }
+                o.cancelled = Some(cancelled);
+                reply(o)
+            }
+            Task::Stop => {
+                let cancelled = self.cancel(None, &format!("stopped by task {id}"));
+                let mut o = TaskOutcome::new(id, "stop");
+                if let Err(e) = self.link.request(&ControlRequest::Stop) {
+                    o = TaskOutcome::failed(id, "stop", e);
+                }
+                o.cancelled = Some(cancelled);
+                o.final_state = self.link.state().ok().map(|s| s.state);
+                reply(o)
+            }
+            task => {
+                if request.mode == QueueMode::Preempt {
+                    self.cancel(None, &format!("pre-empted by task {id}"));
+                    self.queue.push_front(Pending { id, task, reply });
+                } else if self.queue.len() >= MAX_QUEUE {
+                    reply(TaskOutcome::failed(
+                        id,
+                        task.name(),
+                        TaskError::busy(format!("{MAX_QUEUE} tasks are already queued")),
+                    ));
+                } else {
+                    self.queue.push_back(Pending { id, task, reply });
+                }
+            }
+        }
+    }
+
+    fn execute(&mut self, id: u64, task: &Task) -> TaskOutcome {
+        let name = task.name();
+        let result = match task {
+            Task::Calibrate => self
+                .link
+                .request(&ControlRequest::Calibrate)
+                .map(|ack| {
+                    let mut o = TaskOutcome::new(id, name);
+                    o.calibration = ack.calibration;
+                    o
+                }),
+            Task::Hold => self
+                .link
+                .request(&ControlRequest::Hold)
+                .map(|_| TaskOutcome::new(id, name)),
+            Task::Controller(spec) => self
+                .link
+                .request(&ControlRequest::Controller {
+                    controller: spec.clone(),
+                })
+                .map(|_| TaskOutcome::new(id, name)),
+            Task::Plan { knots } => self.link.state().and_then(|s| {
+                let plan = plan_knots(&self.model, knots, JointVector::from(s.q_des_rad))?;
+                let mut o = TaskOutcome::new(id, name);
+                o.plan = Some(plan);
+                Ok(o)
+            }),
+            Task::Home {
+                pose,
+                duration_s,
+                speed_fraction,
+            } => match puma_model::poses::by_name(pose) {
+                Some(goal) => self.move_to(id, name, goal, *duration_s, *speed_fraction),
+                None => Err(TaskError::invalid("pose", format!("unknown pose {pose:?}"))),
+            },
+            Task::Move {
+                target,
+                duration_s,
+                speed_fraction,
+            } => self
+                .goal_of(target)
+                .and_then(|goal| self.move_to(id, name, goal, *duration_s, *speed_fraction)),
+            Task::Follow { path, approach } => self.follow(id, name, path, *approach),
+            Task::Cancel { .. } | Task::Stop => unreachable!("handled on arrival"),
+        };
+        let mut outcome = result.unwrap_or_else(|e| TaskOutcome::failed(id, name, e));
+        outcome.final_state = self.link.state().ok().map(|s| s.state);
+        outcome
+    }
+
+    fn goal_of(&mut self, target: &MoveTarget) -> Result<JointVector, TaskError> {
+        match target {
+            MoveTarget::Joint { joint_rad } => Ok(JointVector::from(*joint_rad)),
+            MoveTarget::Cartesian {
+                position_m,
+                oat_deg,
+                frame,
+            } => {
+                let frame = match frame.as_deref() {
+                    Some("table2") => TaskFrame::table2(&self.model),
+                    _ => TaskFrame::base(),
+                };
+                let pose = frame.pose(*position_m, *oat_deg);
+                let here = JointVector::from(self.link.state()?.q_des_rad);
+                self.model
+                    .ik_nearest(&pose, &here)
+                    .map(|s| s.q)
+                    .map_err(|e| TaskError::infeasible(format!("the pose cannot be reached: {e}")))
+            }
+        }
+    }
+
+    /// A rest-to-rest quintic from the current setpoint to `goal` as a one-segment polynomial.
+    fn joint_move_path(
+        &mut self,
+        goal: JointVector,
+        duration_s: Option<f64>,
+        speed_fraction: f64,
+    ) -> Result<PathSpec, TaskError> {
+        let (lo, hi) = (self.model.lower_limits(), self.model.upper_limits());
+        for j in 0..N_JOINTS {
+            if goal[j] < lo[j] || goal[j] > hi[j] {
+                return Err(TaskError::infeasible(format!(
+                    "joint {} goal {:.4} rad is outside its limits [{:.4}, {:.4}] rad",
+                    j + 1,
+                    goal[j],
+                    lo[j],
+                    hi[j]
+                )));
+            }
+        }
+        let start = JointVector::from(self.link.state()?.q_des_rad);
+        let limits = plan_limits(&self.model);
+        let shortest = JointMove::within_limits(
+            start,
+            goal,
+            &(limits.max_velocity_rad_s * speed_fraction),
+            &(limits.max_acceleration_rad_s2 * speed_fraction),
+            0.0,
+        )
+        .map_err(|e| TaskError::invalid("move", e.to_string()))?;
+        let t = match duration_s {
+            Some(d) if d + 1e-9 < shortest.duration_s() => {
+                return Err(TaskError::infeasible(format!(
+                    "{d} s is too short: at speed_fraction {speed_fraction} the move needs {:.3} s",
+                    shortest.duration_s()
+                )))
+            }
+            Some(d) => d,
+            None => shortest.duration_s().max(0.05),
+        };
+        let delta = goal - start;
+        let mut c = [[0.0; 6]; N_JOINTS];
+        for j in 0..N_JOINTS {
+            let d = delta[j];
+            c[j] = [
+                start[j],
+                0.0,
+                0.0,
+                10.0 * d / t.powi(3),
+                -15.0 * d / t.powi(4),
+                6.0 * d / t.powi(5),
+            ];
+        }
+        Ok(PathSpec::Polynomial {
+            times_s: vec![0.0, t],
+            coefficients: vec![c],
+        })
+    }
+
+    fn move_to(
+        &mut self,
+        id: u64,
+        name: &str,
+        goal: JointVector,
+        duration_s: Option<f64>,
+        speed_fraction: f64,
+    ) -> Result<TaskOutcome, TaskError> {
+        let spec = self.joint_move_path(goal, duration_s, speed_fraction)?;
+        let path = spec.to_path()?;
+        validate_path(&self.model, &path, &[0.0, path.duration_s()])?;
+        let evaluation = self.execute_path(spec, &goal)?;
+        Ok(self.motion_outcome(id, name, evaluation))
+    }
+
+    fn follow(
+        &mut self,
+        id: u64,
+        name: &str,
+        spec: &PathSpec,
+        approach: bool,
+    ) -> Result<TaskOutcome, TaskError> {
+        let path = spec.to_path()?;
+        let knot_times = match spec {
+            PathSpec::Polynomial { times_s, .. } => times_s.clone(),
+            PathSpec::Hermite { .. } => vec![0.0, path.duration_s()],
+        };
+        validate_path(&self.model, &path, &knot_times)?;
+        let start = path.sample(0.0).q;
+        let goal = path.sample(path.duration_s()).q;
+        let here = JointVector::from(self.link.state()?.q_des_rad);
+        let mut approach_eval = None;
+        if (start - here).amax() > 1e-3 {
+            if !approach {
+                return Err(TaskError::rejected(format!(
+                    "the path starts {:.4} rad from the arm (largest joint difference) and approach is off",
+                    (start - here).amax()
+                )));
+            }
+            let move_spec = self.joint_move_path(start, None, 0.5)?;
+            let eval = self.execute_path(move_spec, &start)?;
+            if !eval.success {
+                let mut o = self.motion_outcome(id, name, eval);
+                o.error = Some(TaskError::cancelled(format!(
+                    "the move to the path's start did not finish: {}",
+                    o.error.map(|e| e.message).unwrap_or_default()
+                )));
+                return Ok(o);
+            }
+            approach_eval = Some(eval);
+        }
+        let evaluation = self.execute_path(spec.clone(), &goal)?;
+        let mut o = self.motion_outcome(id, name, evaluation);
+        o.approach = approach_eval;
+        Ok(o)
+    }
+
+    fn motion_outcome(&self, id: u64, name: &str, evaluation: Evaluation) -> TaskOutcome {
+        let mut o = TaskOutcome::new(id, name);
+        if !evaluation.success {
+            let reason = evaluation.reason.clone().unwrap_or_default();
+            o.ok = false;
+            o.error = Some(if reason.starts_with("cancelled")
+                || reason.starts_with("stopped")
+                || reason.starts_with("pre-empted")
+                || reason.contains("shutting down")
+            {
+                TaskError::cancelled(reason)
+            } else {
+                TaskError::fault(format!("the motion ended early: {reason}"))
+            });
+        }
+        o.evaluation = Some(evaluation);
+        o
+    }
+
+    /// Sends the path, watches it to its end (stopping it on cancel), lets the arm settle,
+    /// and evaluates it.
+    fn execute_path(&mut self, spec: PathSpec, goal: &JointVector) -> Result<Evaluation, TaskError> {
+        if let Some(why) = &self.cancel_current {
+            return Err(TaskError::cancelled(why.clone()));
+        }
+        let duration = spec.to_path()?.duration_s();
+        self.link.beat();
+        let ack = self.link.request(&ControlRequest::Follow { path: spec })?;
+        let motion_id = ack.motion_id;
+        let started = Instant::now();
+        let limit = Duration::from_secs_f64(duration * 4.0 + 30.0);
+        let mut stop_sent = false;
+        let ended = loop {
+            std::thread::sleep(POLL);
+            self.link.beat();
+            self.drain();
+            if self.cancel_current.is_some() && !stop_sent {
+                // Refused only if the arm already stopped by itself.
+                let _ = self.link.request(&ControlRequest::Stop);
+                stop_sent = true;
+            }
+            let s = self.link.state()?;
+            if s.motion.motion_id != motion_id || !s.motion.active {
+                break s;
+            }
+            if started.elapsed() > limit && !stop_sent {
+                let _ = self.link.request(&ControlRequest::Stop);
+                stop_sent = true;
+                self.cancel_current = Some(format!(
+                    "cancelled: the motion ran past {} s",
+                    limit.as_secs()
+                ));
+            }
+        };
+        let motion = ended.motion.clone();
+        // Settle, in arm time, then measure where the arm came to rest.
+        let settle_started = Instant::now();
+        let mut settled = ended.clone();
+        while settled.t_s - ended.t_s < SETTLE_S
+            && settle_started.elapsed() < Duration::from_secs(5)
+            && !self.shutdown
+        {
+            std::thread::sleep(POLL);
+            self.drain();
+            settled = self.link.state()?;
+        }
+        Ok(Evaluation::new(
+            &self.model,
+            &motion,
+            &settled,
+            goal,
+            self.cancel_current.as_deref(),
+        ))
+    }
+}

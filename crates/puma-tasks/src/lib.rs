@@ -1,0 +1,35 @@
+//! # puma-tasks: primitive tasks with performance evaluations
+//!
+//! The building blocks the seed paper's future work names ("move, plan trajectory, follow
+//! trajectory ... returning performance evaluations"), on top of the servo loop:
+//! `calibrate`, `home`, `move`, `plan`, `follow`, `hold`, `stop`, `controller`, and `cancel`.
+//!
+//! * [`requests`]: the tasks as JSON requests, parsed with a precise error for each bad input;
+//! * [`planning`]: knots to a validated path with predicted peaks and limit margins;
+//! * [`executor`]: one thread running tasks in order from a queue, cancelling and pre-empting
+//!   them with a controlled stop, keeping the control node's heartbeat while it commands;
+//! * [`evaluation`]: what every motion task returns (tracking errors, final errors in joint
+//!   and Cartesian space, torques, energy, margins, loop timing);
+//! * [`link`]: the [`link::ArmLink`] to the control node, in this process ([`link::LocalArm`])
+//!   or across the network (the `puma-net` crate);
+//! * [`wire`]: the versioned JSON messages between nodes.
+//!
+//! Nothing here touches I/O: tasks reach the arm only through the servo loop's commands, so
+//! every motion passes the safety supervisor.
+
+#![deny(missing_docs)]
+#![allow(clippy::needless_range_loop)]
+
+pub mod error;
+pub mod evaluation;
+pub mod executor;
+pub mod link;
+pub mod planning;
+pub mod requests;
+pub mod wire;
+
+pub use error::TaskError;
+pub use evaluation::Evaluation;
+pub use executor::{TaskExecutor, TaskOutcome};
+pub use link::{ArmLink, LocalArm};
+pub use requests::{parse_task, QueueMode, Task, TaskRequest};

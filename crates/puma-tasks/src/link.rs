@@ -1,0 +1,211 @@
+//! The link from the task layer to the control node: a trait, so that the same tasks run
+//! against a servo loop in this process ([`LocalArm`]) or one across the network.
+
+use std::time::{Duration, Instant};
+
+use puma_control::Controller;
+use puma_servo::{Command, Heartbeat, ServoHandle, ServoThread, StatusReader};
+
+use crate::error::TaskError;
+use crate::wire::{rejection_text, ArmState, CalibrationSummary, ControlAck, ControlRequest};
+
+/// What a task needs of the control node.
+pub trait ArmLink: Send {
+    /// The newest state.
+    fn state(&mut self) -> Result<ArmState, TaskError>;
+    /// Sends a request and waits until the loop has taken or refused it (a calibration: until
+    /// it is done).
+    fn request(&mut self, request: &ControlRequest) -> Result<ControlAck, TaskError>;
+    /// Tells the control node this commander is alive (while a trajectory it sent runs).
+    fn beat(&mut self);
+}
+
+/// How long the loop may take to pick up a command before the link gives up (s).
+const COMMAND_TIMEOUT: Duration = Duration::from_secs(2);
+/// Longest calibration waited for.
+const CALIBRATION_TIMEOUT: Duration = Duration::from_secs(300);
+
+/// A servo loop running on a thread of this process.
+pub struct LocalArm {
+    thread: Option<ServoThread>,
+    handle: ServoHandle,
+    status: StatusReader,
+    heartbeat: Heartbeat,
+}
+
+impl LocalArm {
+    /// Wraps a running loop thread.
+    pub fn new(thread: ServoThread, handle: ServoHandle, status: StatusReader) -> Self {
+        let heartbeat = handle.heartbeat();
+        Self {
+            thread: Some(thread),
+            handle,
+            status,
+            heartbeat,
+        }
+    }
+
+    /// The raw newest loop status.
+    pub fn status(&mut self) -> puma_servo::Status {
+        self.status.read()
+    }
+
+    /// The heartbeat the loop watches (for a network node relaying a remote commander's).
+    pub fn heartbeat(&self) -> Heartbeat {
+        self.heartbeat.clone()
+    }
+
+    /// Writes a teleoperation command and starts streaming if the arm is holding. The twist
+    /// must be finite (the caller validates).
+    pub fn stream(&mut self, twist: [f64; 6]) -> Result<(), TaskError> {
+        self.handle.stream(twist);
+        let s = self.status.read();
+        if s.state == puma_servo::ServoState::Streaming {
+            return Ok(());
+        }
+        self.command(Command::StartStream).map(|_| ())
+    }
+
+    /// Stops the loop thread (controlled stop, amplifiers off, brakes on, logs drained).
+    pub fn shutdown(&mut self) -> std::io::Result<Option<puma_servo::ServoRunSummary>> {
+        match self.thread.take() {
+            Some(t) => t.shutdown().map(Some),
+            None => Ok(None),
+        }
+    }
+
+    fn command(&mut self, command: Command) -> Result<(), TaskError> {
+        let before = self.status.read();
+        if self.handle.send(command).is_err() {
+            return Err(TaskError::busy("the servo loop's command queue is full"));
+        }
+        let started = Instant::now();
+        loop {
+            let now = self.status.read();
+            if now.commands_handled > before.commands_handled {
+                if now.rejected_commands > before.rejected_commands {
+                    let why = now
+                        .last_rejection
+                        .as_ref()
+                        .map(rejection_text)
+                        .unwrap_or_else(|| "refused".into());
+                    return Err(TaskError::rejected(why));
+                }
+                return Ok(());
+            }
+            if self.thread.as_ref().is_none_or(|t| !t.is_running()) {
+                return Err(TaskError::link("the servo loop is not running"));
+            }
+            if started.elapsed() > COMMAND_TIMEOUT {
+                return Err(TaskError::link(format!(
+                    "the servo loop did not take the command within {} s",
+                    COMMAND_TIMEOUT.as_secs()
+                )));
+            }
+            std::thread::sleep(Duration::from_micros(200));
+        }
+    }
+}
+
+impl Drop for LocalArm {
+    fn drop(&mut self) {
+        let _ = self.shutdown();
+    }
+}
+
+impl ArmLink for LocalArm {
+    fn state(&mut self) -> Result<ArmState, TaskError> {
+        Ok(ArmState::from_status(&self.status.read()))
+    }
+
+    fn request(&mut self, request: &ControlRequest) -> Result<ControlAck, TaskError> {
+        let calibration = self.request_inner(request)?;
+        Ok(ControlAck {
+            version: crate::wire::API_VERSION,
+            motion_id: self.status.read().motion.motion_id,
+            calibration,
+        })
+    }
+
+    fn beat(&mut self) {
+        self.heartbeat.beat();
+    }
+}
+
+impl LocalArm {
+    fn request_inner(
+        &mut self,
+        request: &ControlRequest,
+    ) -> Result<Option<CalibrationSummary>, TaskError> {
+        match request {
+            ControlRequest::Calibrate => {
+                match self.command(Command::Calibrate(Box::default())) {
+                    Ok(()) => {}
+                    Err(e) if e.message == "already calibrated" => {
+                        return Ok(Some(CalibrationSummary {
+                            already_calibrated: true,
+                            duration_s: 0.0,
+                            joints: Vec::new(),
+                        }))
+                    }
+                    Err(e) => return Err(e),
+                }
+                let started = Instant::now();
+                loop {
+                    if let Some(outcome) = self.handle.take_calibration() {
+                        return match outcome {
+                            Ok(report) => {
+                                let summary = CalibrationSummary {
+                                    already_calibrated: false,
+                                    duration_s: report.duration_s,
+                                    joints: report
+                                        .joints
+                                        .iter()
+                                        .map(|j| match j {
+                                            Some(Ok(c)) => Ok(c.offset_counts),
+                                            Some(Err(e)) => Err(e.to_string()),
+                                            None => Err("not selected".into()),
+                                        })
+                                        .collect(),
+                                };
+                                if report.all_ok() {
+                                    Ok(Some(summary))
+                                } else {
+                                    let refused: Vec<String> = summary
+                                        .joints
+                                        .iter()
+                                        .enumerate()
+                                        .filter_map(|(i, j)| {
+                                            j.as_ref().err().map(|e| format!("joint {}: {e}", i + 1))
+                                        })
+                                        .collect();
+                                    Err(TaskError::fault(format!(
+                                        "calibration refused: {}",
+                                        refused.join("; ")
+                                    )))
+                                }
+                            }
+                            Err(e) => Err(TaskError::fault(format!("calibration failed: {e}"))),
+                        };
+                    }
+                    if started.elapsed() > CALIBRATION_TIMEOUT {
+                        return Err(TaskError::link("calibration did not finish in 300 s"));
+                    }
+                    std::thread::sleep(Duration::from_millis(2));
+                }
+            }
+            ControlRequest::Follow { path } => {
+                let path = path.to_path()?;
+                self.command(Command::Move(Box::new(path))).map(|_| None)
+            }
+            ControlRequest::Hold => self.command(Command::Hold).map(|_| None),
+            ControlRequest::Stop => self.command(Command::Stop).map(|_| None),
+            ControlRequest::Controller { controller } => {
+                let c: Box<dyn Controller> = Box::new(controller.build()?);
+                self.command(Command::SetController(c)).map(|_| None)
+            }
+            ControlRequest::Reset => self.command(Command::Reset).map(|_| None),
+        }
+    }
+
+}

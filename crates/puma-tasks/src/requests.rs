@@ -1,0 +1,345 @@
+//! The primitive tasks as requests: parsed from JSON with a precise error for every fault of
+//! the input (wrong type, unknown field, NaN, out of range), before anything moves.
+
+use puma_model::{JointVector, N_JOINTS};
+use puma_traj::knots::KnotFile;
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+
+use crate::error::TaskError;
+use crate::wire::{check_version, ControllerSpec, PathSpec, MAX_MESSAGE_BYTES, MAX_PATH_DURATION_S};
+
+/// The task names, as in `puma/<arm>/task/<name>`.
+pub const TASK_NAMES: [&str; 9] = [
+    "calibrate", "home", "move", "plan", "follow", "hold", "stop", "controller", "cancel",
+];
+
+/// Where a move goes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum MoveTarget {
+    /// Joint angles (rad).
+    Joint {
+        /// Joint angles (rad).
+        joint_rad: [f64; N_JOINTS],
+    },
+    /// A tool pose: position (m) and Unimation O/A/T orientation (deg) in `frame`.
+    Cartesian {
+        /// Position (m).
+        position_m: [f64; 3],
+        /// O, A, T (deg).
+        oat_deg: [f64; 3],
+        /// `base` (default) or `table2` (the paper's task frame).
+        #[serde(default)]
+        frame: Option<String>,
+    },
+}
+
+/// A primitive task.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Task {
+    /// Power-on calibration (succeeds at once if already calibrated).
+    Calibrate,
+    /// Point-to-point move to a named pose.
+    Home {
+        /// `ready` (default), `zero`, `nominal`, `stretched`.
+        pose: String,
+        /// Duration (s); default the shortest within the speed limits.
+        duration_s: Option<f64>,
+        /// Fraction (0, 1] of the velocity and acceleration limits; default 0.5.
+        speed_fraction: f64,
+    },
+    /// Point-to-point move in joint or Cartesian space.
+    Move {
+        /// The goal.
+        target: MoveTarget,
+        /// Duration (s).
+        duration_s: Option<f64>,
+        /// Fraction (0, 1] of the limits.
+        speed_fraction: f64,
+    },
+    /// Plan knots: the validated path and its predicted figures, nothing moves.
+    Plan {
+        /// The knots.
+        knots: Box<KnotFile>,
+    },
+    /// Follow a path (from `plan`), moving to its start first if `approach`.
+    Follow {
+        /// The path.
+        path: PathSpec,
+        /// Move to the path's start first when the arm is elsewhere (default true).
+        approach: bool,
+    },
+    /// Controlled stop of any motion and hold where the arm is.
+    Hold,
+    /// Cancel everything queued and stop any motion now.
+    Stop,
+    /// Switch controller.
+    Controller(ControllerSpec),
+    /// Cancel one queued or running task, or all.
+    Cancel {
+        /// The task; `None` for all.
+        task_id: Option<u64>,
+    },
+}
+
+impl Task {
+    /// The task's name.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Task::Calibrate => "calibrate",
+            Task::Home { .. } => "home",
+            Task::Move { .. } => "move",
+            Task::Plan { .. } => "plan",
+            Task::Follow { .. } => "follow",
+            Task::Hold => "hold",
+            Task::Stop => "stop",
+            Task::Controller(_) => "controller",
+            Task::Cancel { .. } => "cancel",
+        }
+    }
+}
+
+/// How a task joins the queue.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum QueueMode {
+    /// After the tasks already queued (default).
+    #[default]
+    Queue,
+    /// Cancel the running task (controlled stop) and everything queued, then run this.
+    Preempt,
+}
+
+/// A parsed request: the task and its envelope.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TaskRequest {
+    /// The task.
+    pub task: Task,
+    /// Queue or pre-empt.
+    pub mode: QueueMode,
+    /// Reply when the task is done (default) or as soon as it is queued.
+    pub wait: bool,
+}
+
+fn body<T: DeserializeOwned>(value: serde_json::Value) -> Result<T, TaskError> {
+    serde_json::from_value(value).map_err(|e| TaskError::invalid("body", e.to_string()))
+}
+
+fn finite_in(field: &str, v: f64, low: f64, high: f64, low_open: bool) -> Result<f64, TaskError> {
+    let low_ok = if low_open { v > low } else { v >= low };
+    if !v.is_finite() || !low_ok || v > high {
+        let bracket = if low_open { "(" } else { "[" };
+        return Err(TaskError::invalid(
+            field,
+            format!("{v} outside {bracket}{low}, {high}]"),
+        ));
+    }
+    Ok(v)
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Empty {}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct HomeBody {
+    #[serde(default)]
+    pose: Option<String>,
+    #[serde(default)]
+    duration_s: Option<f64>,
+    #[serde(default)]
+    speed_fraction: Option<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct MoveBody {
+    #[serde(default)]
+    joint_rad: Option<[f64; N_JOINTS]>,
+    #[serde(default)]
+    position_m: Option<[f64; 3]>,
+    #[serde(default)]
+    oat_deg: Option<[f64; 3]>,
+    #[serde(default)]
+    frame: Option<String>,
+    #[serde(default)]
+    duration_s: Option<f64>,
+    #[serde(default)]
+    speed_fraction: Option<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PlanBody {
+    knots: serde_json::Value,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FollowBody {
+    path: PathSpec,
+    #[serde(default)]
+    approach: Option<bool>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct CancelBody {
+    #[serde(default)]
+    task_id: Option<u64>,
+}
+
+fn duration(d: Option<f64>) -> Result<Option<f64>, TaskError> {
+    d.map(|v| finite_in("duration_s", v, 0.0, MAX_PATH_DURATION_S, true))
+        .transpose()
+}
+
+fn speed(f: Option<f64>) -> Result<f64, TaskError> {
+    finite_in("speed_fraction", f.unwrap_or(0.5), 0.0, 1.0, true)
+}
+
+/// Parses the body of `puma/<arm>/task/<name>`.
+pub fn parse_task(name: &str, payload: &[u8]) -> Result<TaskRequest, TaskError> {
+    if payload.len() > MAX_MESSAGE_BYTES {
+        return Err(TaskError::invalid(
+            "payload",
+            format!("{} bytes; at most {MAX_MESSAGE_BYTES}", payload.len()),
+        ));
+    }
+    if !TASK_NAMES.contains(&name) {
+        return Err(TaskError::invalid(
+            "task",
+            format!("unknown task {name:?}; tasks: {}", TASK_NAMES.join(", ")),
+        ));
+    }
+    let text = std::str::from_utf8(payload)
+        .map_err(|e| TaskError::invalid("payload", format!("not UTF-8: {e}")))?;
+    let text = if text.trim().is_empty() { "{}" } else { text };
+    let value: serde_json::Value = serde_json::from_str(text)
+        .map_err(|e| TaskError::invalid("payload", format!("not JSON: {e}")))?;
+    let serde_json::Value::Object(mut object) = value else {
+        return Err(TaskError::invalid("payload", "expected a JSON object"));
+    };
+    let version = match object.remove("version") {
+        None => None,
+        Some(v) => Some(
+            v.as_u64()
+                .and_then(|v| u32::try_from(v).ok())
+                .ok_or_else(|| TaskError::invalid("version", format!("{v} is not a version number")))?,
+        ),
+    };
+    check_version(version)?;
+    let mode = match object.remove("mode") {
+        None => QueueMode::default(),
+        Some(v) => serde_json::from_value(v.clone()).map_err(|_| {
+            TaskError::invalid("mode", format!("{v}: expected \"queue\" or \"preempt\""))
+        })?,
+    };
+    let wait = match object.remove("wait") {
+        None => true,
+        Some(serde_json::Value::Bool(b)) => b,
+        Some(v) => return Err(TaskError::invalid("wait", format!("{v}: expected true or false"))),
+    };
+    let rest = serde_json::Value::Object(object);
+    let task = match name {
+        "calibrate" => body::<Empty>(rest).map(|_| Task::Calibrate)?,
+        "hold" => body::<Empty>(rest).map(|_| Task::Hold)?,
+        "stop" => body::<Empty>(rest).map(|_| Task::Stop)?,
+        "home" => {
+            let b: HomeBody = body(rest)?;
+            let pose = b.pose.unwrap_or_else(|| "ready".into());
+            if puma_model::poses::by_name(&pose).is_none() {
+                return Err(TaskError::invalid(
+                    "pose",
+                    format!("unknown pose {pose:?}; poses: ready, zero, nominal, stretched"),
+                ));
+            }
+            Task::Home {
+                pose,
+                duration_s: duration(b.duration_s)?,
+                speed_fraction: speed(b.speed_fraction)?,
+            }
+        }
+        "move" => {
+            let b: MoveBody = body(rest)?;
+            let target = match (b.joint_rad, b.position_m, b.oat_deg) {
+                (Some(q), None, None) => {
+                    if b.frame.is_some() {
+                        return Err(TaskError::invalid("frame", "a joint target has no frame"));
+                    }
+                    for (j, v) in q.iter().enumerate() {
+                        finite_in(&format!("joint_rad[{j}]"), *v, -10.0, 10.0, false)?;
+                    }
+                    MoveTarget::Joint { joint_rad: q }
+                }
+                (None, Some(p), Some(oat)) => {
+                    for (i, v) in p.iter().enumerate() {
+                        finite_in(&format!("position_m[{i}]"), *v, -5.0, 5.0, false)?;
+                    }
+                    for (i, v) in oat.iter().enumerate() {
+                        finite_in(&format!("oat_deg[{i}]"), *v, -720.0, 720.0, false)?;
+                    }
+                    if let Some(f) = &b.frame {
+                        if f != "base" && f != "table2" {
+                            return Err(TaskError::invalid(
+                                "frame",
+                                format!("unknown frame {f:?}; frames: base, table2"),
+                            ));
+                        }
+                    }
+                    MoveTarget::Cartesian {
+                        position_m: p,
+                        oat_deg: oat,
+                        frame: b.frame,
+                    }
+                }
+                _ => {
+                    return Err(TaskError::invalid(
+                        "target",
+                        "give either joint_rad, or position_m with oat_deg",
+                    ))
+                }
+            };
+            Task::Move {
+                target,
+                duration_s: duration(b.duration_s)?,
+                speed_fraction: speed(b.speed_fraction)?,
+            }
+        }
+        "plan" => {
+            let b: PlanBody = body(rest)?;
+            let knots = KnotFile::from_json_str(&b.knots.to_string())
+                .map_err(|e| TaskError::invalid("knots", e.to_string()))?;
+            Task::Plan {
+                knots: Box::new(knots),
+            }
+        }
+        "follow" => {
+            let b: FollowBody = body(rest)?;
+            // Numbers and arity now; limits when it runs (against the arm's state then).
+            b.path.to_path()?;
+            Task::Follow {
+                path: b.path,
+                approach: b.approach.unwrap_or(true),
+            }
+        }
+        "controller" => {
+            let spec: ControllerSpec = body(rest)?;
+            spec.build()?;
+            Task::Controller(spec)
+        }
+        "cancel" => {
+            let b: CancelBody = body(rest)?;
+            Task::Cancel { task_id: b.task_id }
+        }
+        _ => unreachable!("checked against TASK_NAMES"),
+    };
+    Ok(TaskRequest { task, mode, wait })
+}
+
+/// A joint vector from an array (rad).
+pub fn joints(a: [f64; N_JOINTS]) -> JointVector {
+    JointVector::from(a)
+}

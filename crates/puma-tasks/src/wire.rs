@@ -1,0 +1,501 @@
+//! The JSON messages between the nodes (and from any client): joint paths, controller choices,
+//! the control node's requests and state. Every message carries `"version"`
+//! ([`API_VERSION`]); a message of another major version is refused, never guessed at.
+//! Field names carry their units (`_rad`, `_rad_s`, `_nm`, `_m`, `_s`, `_deg`).
+
+use puma_control::{
+    AnyController, ComputedTorqueFull, ComputedTorquePaper, ControllerKind, OuterLoopGains, Pd,
+    PdGravity,
+};
+use puma_model::{JointVector, N_JOINTS};
+use puma_servo::{MotionStats, Rejection, ServoState, Status, StopCause};
+use puma_traj::cartesian::HermitePath;
+use puma_traj::plan::KnotTrajectory;
+use puma_traj::{PlannedPath, Trajectory};
+use serde::{Deserialize, Serialize};
+
+use crate::error::TaskError;
+
+/// Schema version of every message. A change that breaks readers raises it.
+pub const API_VERSION: u32 = 1;
+
+/// Largest message accepted (bytes): a Table 2 plan is about 20 kB, a straight-line plan of
+/// 30 s sampled every 1 ms about 6 MB.
+pub const MAX_MESSAGE_BYTES: usize = 8 << 20;
+
+/// Checks the `version` field of a message.
+pub fn check_version(version: Option<u32>) -> Result<(), TaskError> {
+    match version {
+        Some(API_VERSION) => Ok(()),
+        Some(v) => Err(TaskError::invalid(
+            "version",
+            format!("schema version {v} is not supported; this node speaks version {API_VERSION}"),
+        )),
+        None => Err(TaskError::invalid(
+            "version",
+            format!("missing; expected \"version\": {API_VERSION}"),
+        )),
+    }
+}
+
+/// A joint path as sent between nodes: exact polynomials through knots, or Hermite samples
+/// (the straight-line plans).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum PathSpec {
+    /// Per segment and joint the coefficients `c0..c5` of `q(tau) = sum c_k tau^k` (rad,
+    /// tau in s from the segment's start), between knot times `times_s`.
+    Polynomial {
+        /// Knot times from 0 (s).
+        times_s: Vec<f64>,
+        /// `[segment][joint][k]`.
+        coefficients: Vec<[[f64; 6]; N_JOINTS]>,
+    },
+    /// Samples of position and velocity, cubic Hermite between them.
+    Hermite {
+        /// Sample times from 0 (s).
+        t_s: Vec<f64>,
+        /// Joint angles per sample (rad).
+        q_rad: Vec<[f64; N_JOINTS]>,
+        /// Joint velocities per sample (rad/s).
+        qd_rad_s: Vec<[f64; N_JOINTS]>,
+    },
+}
+
+/// A validated path, ready to follow.
+#[derive(Debug, Clone, PartialEq)]
+pub enum JointPath {
+    /// Polynomials.
+    Polynomial(KnotTrajectory),
+    /// Hermite samples.
+    Hermite(HermitePath),
+}
+
+impl Trajectory for JointPath {
+    fn duration_s(&self) -> f64 {
+        match self {
+            JointPath::Polynomial(t) => t.duration_s(),
+            JointPath::Hermite(t) => t.duration_s(),
+        }
+    }
+    fn sample(&self, t_s: f64) -> puma_traj::Setpoint {
+        match self {
+            JointPath::Polynomial(t) => t.sample(t_s),
+            JointPath::Hermite(t) => t.sample(t_s),
+        }
+    }
+}
+
+/// Longest path accepted (s).
+pub const MAX_PATH_DURATION_S: f64 = 600.0;
+
+impl PathSpec {
+    /// Checks the numbers and builds the path (the limits are checked separately).
+    pub fn to_path(&self) -> Result<JointPath, TaskError> {
+        let path = match self {
+            PathSpec::Polynomial {
+                times_s,
+                coefficients,
+            } => KnotTrajectory::from_segments(times_s.clone(), coefficients.clone())
+                .map(JointPath::Polynomial)
+                .map_err(|e| TaskError::invalid("path", e.to_string()))?,
+            PathSpec::Hermite { t_s, q_rad, qd_rad_s } => {
+                if t_s.len() != q_rad.len() || t_s.len() != qd_rad_s.len() {
+                    return Err(TaskError::invalid(
+                        "path",
+                        format!(
+                            "{} times, {} q_rad and {} qd_rad_s samples: expected the same number",
+                            t_s.len(),
+                            q_rad.len(),
+                            qd_rad_s.len()
+                        ),
+                    ));
+                }
+                let samples: Vec<_> = (0..t_s.len())
+                    .map(|i| {
+                        (
+                            t_s[i],
+                            JointVector::from(q_rad[i]),
+                            JointVector::from(qd_rad_s[i]),
+                        )
+                    })
+                    .collect();
+                HermitePath::new(&samples)
+                    .map(JointPath::Hermite)
+                    .map_err(|e| TaskError::invalid("path", e.to_string()))?
+            }
+        };
+        let d = path.duration_s();
+        if d > MAX_PATH_DURATION_S {
+            return Err(TaskError::invalid(
+                "path",
+                format!("lasts {d:.1} s; at most {MAX_PATH_DURATION_S} s"),
+            ));
+        }
+        Ok(path)
+    }
+
+    /// The wire form of a planned path.
+    pub fn from_planned(path: &PlannedPath) -> Self {
+        match path {
+            PlannedPath::Knots(t) => PathSpec::Polynomial {
+                times_s: t.knot_times_s().to_vec(),
+                coefficients: (0..t.segment_count())
+                    .map(|s| *t.segment_coefficients(s).expect("in range"))
+                    .collect(),
+            },
+            PlannedPath::Line(t) => {
+                let h = HermitePath::from(t);
+                let (mut t_s, mut q_rad, mut qd_rad_s) = (Vec::new(), Vec::new(), Vec::new());
+                for (t, q, qd) in h.samples() {
+                    t_s.push(t);
+                    q_rad.push(q.into());
+                    qd_rad_s.push(qd.into());
+                }
+                PathSpec::Hermite {
+                    t_s,
+                    q_rad,
+                    qd_rad_s,
+                }
+            }
+        }
+    }
+}
+
+/// A controller and, optionally, its gains.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ControllerSpec {
+    /// One of `pd`, `pd-gravity`, `ct`, `ct-full`, `ct-observer`, `ct-integral`.
+    pub name: String,
+    /// PD proportional gains (N m/rad), `pd` and `pd-gravity` only.
+    #[serde(default)]
+    pub kp_nm_per_rad: Option<[f64; N_JOINTS]>,
+    /// PD derivative gains (N m s/rad), `pd` and `pd-gravity` only.
+    #[serde(default)]
+    pub kd_nm_s_per_rad: Option<[f64; N_JOINTS]>,
+    /// Computed-torque position gain a1 (1/s^2), `ct` and `ct-full` only.
+    #[serde(default)]
+    pub a1_per_s2: Option<f64>,
+    /// Computed-torque velocity gain a2 (1/s), `ct` and `ct-full` only.
+    #[serde(default)]
+    pub a2_per_s: Option<f64>,
+}
+
+/// Accepted gain ranges: beyond them the loop would be unstable at 1 kHz or saturate at once.
+const KP_MAX: f64 = 20_000.0;
+const KD_MAX: f64 = 1_000.0;
+const A1_MAX: f64 = 40_000.0;
+const A2_MAX: f64 = 400.0;
+
+fn gain(field: &str, v: f64, max: f64, zero_ok: bool) -> Result<f64, TaskError> {
+    let low_ok = if zero_ok { v >= 0.0 } else { v > 0.0 };
+    if !v.is_finite() || !low_ok || v > max {
+        let low = if zero_ok { "[0" } else { "(0" };
+        return Err(TaskError::invalid(
+            field,
+            format!("{v} outside the accepted range {low}, {max}]"),
+        ));
+    }
+    Ok(v)
+}
+
+impl ControllerSpec {
+    /// The controller with the default (paper) gains.
+    pub fn named(name: &str) -> Self {
+        Self {
+            name: name.to_string(),
+            kp_nm_per_rad: None,
+            kd_nm_s_per_rad: None,
+            a1_per_s2: None,
+            a2_per_s: None,
+        }
+    }
+
+    /// Checks the name and gains and builds the controller.
+    pub fn build(&self) -> Result<AnyController, TaskError> {
+        let kind = ControllerKind::from_name(&self.name)
+            .map_err(|e| TaskError::invalid("name", e.to_string()))?;
+        let pd_gains = self.kp_nm_per_rad.is_some() || self.kd_nm_s_per_rad.is_some();
+        let ct_gains = self.a1_per_s2.is_some() || self.a2_per_s.is_some();
+        let pd_vec = |field: &str, given: Option<[f64; 6]>, default: JointVector, max, zero_ok| {
+            match given {
+                None => Ok(default),
+                Some(a) => {
+                    let mut v = JointVector::zeros();
+                    for j in 0..N_JOINTS {
+                        v[j] = gain(&format!("{field}[{j}]"), a[j], max, zero_ok)?;
+                    }
+                    Ok::<_, TaskError>(v)
+                }
+            }
+        };
+        let ct = |default: OuterLoopGains| -> Result<OuterLoopGains, TaskError> {
+            Ok(OuterLoopGains {
+                a1: match self.a1_per_s2 {
+                    Some(v) => gain("a1_per_s2", v, A1_MAX, false)?,
+                    None => default.a1,
+                },
+                a2: match self.a2_per_s {
+                    Some(v) => gain("a2_per_s", v, A2_MAX, true)?,
+                    None => default.a2,
+                },
+            })
+        };
+        let refuse = |which: &str| {
+            Err(TaskError::invalid(
+                which,
+                format!("controller {} does not take these gains", self.name),
+            ))
+        };
+        match kind {
+            ControllerKind::Pd | ControllerKind::PdGravity => {
+                if ct_gains {
+                    return refuse("a1_per_s2/a2_per_s");
+                }
+                let paper = Pd::paper();
+                let kp = pd_vec("kp_nm_per_rad", self.kp_nm_per_rad, *paper.kp(), KP_MAX, false)?;
+                let kd = pd_vec("kd_nm_s_per_rad", self.kd_nm_s_per_rad, *paper.kd(), KD_MAX, true)?;
+                Ok(if kind == ControllerKind::Pd {
+                    AnyController::Pd(Pd::new(kp, kd))
+                } else {
+                    AnyController::PdGravity(PdGravity::new(kp, kd))
+                })
+            }
+            ControllerKind::ComputedTorque | ControllerKind::ComputedTorqueFull => {
+                if pd_gains {
+                    return refuse("kp_nm_per_rad/kd_nm_s_per_rad");
+                }
+                let g = ct(OuterLoopGains::PAPER)?;
+                Ok(if kind == ControllerKind::ComputedTorque {
+                    AnyController::ComputedTorque(ComputedTorquePaper::new(g))
+                } else {
+                    AnyController::ComputedTorqueFull(ComputedTorqueFull::new(g))
+                })
+            }
+            _ => {
+                if pd_gains || ct_gains {
+                    return refuse("gains");
+                }
+                Ok(AnyController::from_kind(kind))
+            }
+        }
+    }
+}
+
+/// A request to the control node.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "command", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum ControlRequest {
+    /// Power-on calibration.
+    Calibrate,
+    /// Follow a path that starts at the current setpoint.
+    Follow {
+        /// The path.
+        path: PathSpec,
+    },
+    /// Controlled stop of any motion, then hold.
+    Hold,
+    /// Controlled stop of any motion.
+    Stop,
+    /// Switch controller (bumpless).
+    Controller {
+        /// Which, and its gains.
+        controller: ControllerSpec,
+    },
+    /// Leave a fault or emergency stop.
+    Reset,
+}
+
+/// A control request with its envelope.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ControlEnvelope {
+    /// [`API_VERSION`].
+    pub version: Option<u32>,
+    /// The request.
+    #[serde(flatten)]
+    pub request: ControlRequest,
+}
+
+/// The control node's answer to an accepted request.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ControlAck {
+    /// [`API_VERSION`].
+    pub version: u32,
+    /// The loop's motion number after the request (the new motion's, for `follow`).
+    pub motion_id: u64,
+    /// What a calibration found.
+    pub calibration: Option<CalibrationSummary>,
+}
+
+/// What a calibration found.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CalibrationSummary {
+    /// Whether it was already calibrated (nothing was done).
+    pub already_calibrated: bool,
+    /// Time the run took (s).
+    pub duration_s: f64,
+    /// Per joint: the encoder offset found (counts), or why the joint was refused.
+    pub joints: Vec<Result<i64, String>>,
+}
+
+/// The figures of a motion as published: see [`MotionStats`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MotionReport {
+    /// Increases with every motion.
+    pub motion_id: u64,
+    /// Still running.
+    pub active: bool,
+    /// Ticks.
+    pub ticks: u64,
+    /// Duration so far (s).
+    pub duration_s: f64,
+    /// RMS tracking error (rad).
+    pub rms_error_rad: [f64; N_JOINTS],
+    /// Largest tracking error (rad).
+    pub max_error_rad: [f64; N_JOINTS],
+    /// RMS torque (N m).
+    pub rms_torque_nm: [f64; N_JOINTS],
+    /// Peak torque (N m).
+    pub peak_torque_nm: [f64; N_JOINTS],
+    /// `int |tau . qd| dt` (J).
+    pub energy_j: f64,
+    /// Smallest distance to a soft joint limit (rad).
+    pub min_position_margin_rad: [f64; N_JOINTS],
+    /// Largest |qd| / velocity limit.
+    pub max_velocity_fraction: [f64; N_JOINTS],
+    /// Largest |tau| / torque limit.
+    pub max_torque_fraction: [f64; N_JOINTS],
+    /// Largest tick lateness (us).
+    pub max_lateness_us: f64,
+    /// Largest tick compute time (us).
+    pub max_compute_us: f64,
+    /// Mean tick compute time (us).
+    pub mean_compute_us: f64,
+    /// Ticks late beyond the miss threshold.
+    pub deadline_misses: u64,
+    /// Why it ended early (`requested`, `heartbeat-lost`, `deadman-timeout`, or a fault
+    /// name), or null.
+    pub stop_cause: Option<String>,
+}
+
+/// Stable name of a stop cause.
+pub fn stop_cause_name(cause: &StopCause) -> String {
+    match cause {
+        StopCause::Requested => "requested".into(),
+        StopCause::HeartbeatLost { .. } => "heartbeat-lost".into(),
+        StopCause::DeadmanTimeout { .. } => "deadman-timeout".into(),
+        StopCause::Fault { reason } => reason.name().into(),
+    }
+}
+
+impl From<&MotionStats> for MotionReport {
+    fn from(m: &MotionStats) -> Self {
+        Self {
+            motion_id: m.motion_id,
+            active: m.active,
+            ticks: m.ticks,
+            duration_s: m.duration_s,
+            rms_error_rad: m.rms_error_rad(),
+            max_error_rad: m.max_error_rad,
+            rms_torque_nm: m.rms_torque_nm(),
+            peak_torque_nm: m.max_torque_nm,
+            energy_j: m.energy_j,
+            min_position_margin_rad: m.min_position_margin_rad.map(|v| if v.is_finite() { v } else { 0.0 }),
+            max_velocity_fraction: m.max_velocity_fraction,
+            max_torque_fraction: m.max_torque_fraction,
+            max_lateness_us: m.max_lateness_us,
+            max_compute_us: m.max_compute_us,
+            mean_compute_us: m.mean_compute_us(),
+            deadline_misses: m.deadline_misses,
+            stop_cause: m.stop_cause.as_ref().map(stop_cause_name),
+        }
+    }
+}
+
+/// The control node's state, as published on `puma/<arm>/state`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ArmState {
+    /// [`API_VERSION`].
+    pub version: u32,
+    /// Arm clock (s).
+    pub t_s: f64,
+    /// Servo state: `powered-off`, `calibrating`, `holding`, `moving`, `streaming`,
+    /// `stopping`, `fault`, `emergency-stop`.
+    pub state: String,
+    /// Fault name when in `fault`.
+    pub fault: Option<String>,
+    /// Fault details (joint, value, limit) when in `fault`.
+    pub fault_detail: Option<String>,
+    /// Controller in use.
+    pub controller: String,
+    /// Measured joint angles (rad).
+    pub q_rad: [f64; N_JOINTS],
+    /// Measured joint velocities (rad/s).
+    pub qd_rad_s: [f64; N_JOINTS],
+    /// Desired joint angles (rad).
+    pub q_des_rad: [f64; N_JOINTS],
+    /// Commanded joint torques (N m).
+    pub tau_nm: [f64; N_JOINTS],
+    /// Servo ticks so far.
+    pub ticks: u64,
+    /// Commands the loop has taken.
+    pub commands_handled: u64,
+    /// Commands the loop refused.
+    pub rejected_commands: u64,
+    /// The last refusal.
+    pub last_rejection: Option<String>,
+    /// Log records dropped (0 unless the disk cannot keep up).
+    pub log_dropped: u64,
+    /// The current or last motion.
+    pub motion: MotionReport,
+    /// Wall-clock time of publication, ns since the Unix epoch (for latency measurements).
+    pub published_unix_ns: u128,
+}
+
+/// Stable text of a rejection.
+pub fn rejection_text(r: &Rejection) -> String {
+    match r {
+        Rejection::NotCalibrated => "not calibrated: calibrate first".into(),
+        Rejection::InFault => "in a fault or stopping: reset first".into(),
+        Rejection::CannotReset => "cannot reset: the emergency stop is pressed or arm power is off".into(),
+        Rejection::TrajectoryStartMismatch { joint, distance_rad } => format!(
+            "the path does not start at the current setpoint: joint {joint} is {distance_rad:.4} rad away"
+        ),
+        Rejection::NothingToReset => "nothing to reset".into(),
+        Rejection::AlreadyCalibrated => "already calibrated".into(),
+        Rejection::Busy { state } => format!("busy: the arm is {state}"),
+    }
+}
+
+impl ArmState {
+    /// The published form of a loop status.
+    pub fn from_status(s: &Status) -> Self {
+        let (fault, fault_detail) = match s.state {
+            ServoState::Fault { reason } => (Some(reason.name().to_string()), Some(reason.to_string())),
+            _ => (None, None),
+        };
+        Self {
+            version: API_VERSION,
+            t_s: s.t_s,
+            state: s.state.name().to_string(),
+            fault,
+            fault_detail,
+            controller: s.controller.to_string(),
+            q_rad: s.q,
+            qd_rad_s: s.qd,
+            q_des_rad: s.q_des,
+            tau_nm: s.tau,
+            ticks: s.ticks,
+            commands_handled: s.commands_handled,
+            rejected_commands: s.rejected_commands,
+            last_rejection: s.last_rejection.as_ref().map(rejection_text),
+            log_dropped: s.log_dropped,
+            motion: MotionReport::from(&s.motion),
+            published_unix_ns: std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map(|d| d.as_nanos())
+                .unwrap_or(0),
+        }
+    }
+}
