@@ -18,6 +18,7 @@ mod experiment;
 mod model_cmd;
 mod plots;
 mod poses_cmd;
+mod serve_cmd;
 mod servo_cmd;
 
 #[derive(Parser, Debug)]
@@ -160,6 +161,19 @@ enum Command {
         motion: bool,
     },
     /// Time the model routines in-process (median ns per call over random inputs).
+    /// Serve the arm on the network: the control, planning and task nodes in one process on the
+    /// simulated arm (peer-to-peer, no router), listening on tcp/127.0.0.1:7447 by default.
+    Serve {
+        #[command(flatten)]
+        net: serve_cmd::NetArgs,
+        #[command(flatten)]
+        control: serve_cmd::ControlArgs,
+    },
+    /// Run one network node on its own (for a network of PCs).
+    Node {
+        #[command(subcommand)]
+        node: NodeCommand,
+    },
     Bench {
         /// Print one JSON object `{"fk_ns": ..., ...}` instead of a table.
         #[arg(long)]
@@ -168,6 +182,32 @@ enum Command {
         /// little).
         #[arg(long)]
         quick: bool,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+enum NodeCommand {
+    /// The control node: servo loop, safety supervisor and the (simulated) arm; publishes
+    /// state and events, answers puma/<arm>/control, follows puma/<arm>/teleop.
+    Control {
+        #[command(flatten)]
+        net: serve_cmd::NetArgs,
+        #[command(flatten)]
+        control: serve_cmd::ControlArgs,
+    },
+    /// The planning node: answers puma/<arm>/task/plan.
+    Planner {
+        #[command(flatten)]
+        net: serve_cmd::NetArgs,
+    },
+    /// The task node: answers puma/<arm>/task/<name>, commanding a control node over the
+    /// network.
+    Task {
+        #[command(flatten)]
+        net: serve_cmd::NetArgs,
+        /// Also answer task/plan (when no planning node runs).
+        #[arg(long)]
+        serve_plan: bool,
     },
 }
 
@@ -326,6 +366,16 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 return Ok(ExitCode::from(1));
             }
         }
+        Command::Serve { net, control } => serve_cmd::serve(&model, &net, &control)?,
+        Command::Node { node } => match node {
+            NodeCommand::Control { net, control } => {
+                serve_cmd::control_node(&model, &net, &control)?
+            }
+            NodeCommand::Planner { net } => serve_cmd::planner_node(&model, &net)?,
+            NodeCommand::Task { net, serve_plan } => {
+                serve_cmd::task_node(&model, &net, serve_plan)?
+            }
+        },
         Command::Bench { json, quick } => {
             let effort = if quick {
                 bench::Effort::QUICK

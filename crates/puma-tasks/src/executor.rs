@@ -275,7 +275,10 @@ impl Worker {
                         o = TaskOutcome::failed(
                             id,
                             "cancel",
-                            TaskError::invalid("task_id", format!("no task {t} is queued or running")),
+                            TaskError::invalid(
+                                "task_id",
+                                format!("no task {t} is queued or running"),
+                            ),
                         );
                     }
                 }
@@ -312,14 +315,11 @@ impl Worker {
     fn execute(&mut self, id: u64, task: &Task) -> TaskOutcome {
         let name = task.name();
         let result = match task {
-            Task::Calibrate => self
-                .link
-                .request(&ControlRequest::Calibrate)
-                .map(|ack| {
-                    let mut o = TaskOutcome::new(id, name);
-                    o.calibration = ack.calibration;
-                    o
-                }),
+            Task::Calibrate => self.link.request(&ControlRequest::Calibrate).map(|ack| {
+                let mut o = TaskOutcome::new(id, name);
+                o.calibration = ack.calibration;
+                o
+            }),
             Task::Hold => self
                 .link
                 .request(&ControlRequest::Hold)
@@ -501,15 +501,17 @@ impl Worker {
         if !evaluation.success {
             let reason = evaluation.reason.clone().unwrap_or_default();
             o.ok = false;
-            o.error = Some(if reason.starts_with("cancelled")
-                || reason.starts_with("stopped")
-                || reason.starts_with("pre-empted")
-                || reason.contains("shutting down")
-            {
-                TaskError::cancelled(reason)
-            } else {
-                TaskError::fault(format!("the motion ended early: {reason}"))
-            });
+            o.error = Some(
+                if reason.starts_with("cancelled")
+                    || reason.starts_with("stopped")
+                    || reason.starts_with("pre-empted")
+                    || reason.contains("shutting down")
+                {
+                    TaskError::cancelled(reason)
+                } else {
+                    TaskError::fault(format!("the motion ended early: {reason}"))
+                },
+            );
         }
         o.evaluation = Some(evaluation);
         o
@@ -517,7 +519,11 @@ impl Worker {
 
     /// Sends the path, watches it to its end (stopping it on cancel), lets the arm settle,
     /// and evaluates it.
-    fn execute_path(&mut self, spec: PathSpec, goal: &JointVector) -> Result<Evaluation, TaskError> {
+    fn execute_path(
+        &mut self,
+        spec: PathSpec,
+        goal: &JointVector,
+    ) -> Result<Evaluation, TaskError> {
         if let Some(why) = &self.cancel_current {
             return Err(TaskError::cancelled(why.clone()));
         }

@@ -1,6 +1,7 @@
 //! The link from the task layer to the control node: a trait, so that the same tasks run
 //! against a servo loop in this process ([`LocalArm`]) or one across the network.
 
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use puma_control::Controller;
@@ -25,12 +26,19 @@ const COMMAND_TIMEOUT: Duration = Duration::from_secs(2);
 /// Longest calibration waited for.
 const CALIBRATION_TIMEOUT: Duration = Duration::from_secs(300);
 
-/// A servo loop running on a thread of this process.
+/// A servo loop running on a thread of this process. Shareable (`&self` everywhere): the
+/// command side and the status side have locks of their own, held for microseconds, and never
+/// by the loop itself.
 pub struct LocalArm {
-    thread: Option<ServoThread>,
-    handle: ServoHandle,
-    status: StatusReader,
+    thread: Mutex<Option<ServoThread>>,
+    handle: Mutex<ServoHandle>,
+    status: Mutex<StatusReader>,
     heartbeat: Heartbeat,
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    // A panic while holding one of these locks leaves plain data behind: keep going.
+    m.lock().unwrap_or_else(|e| e.into_inner())
 }
 
 impl LocalArm {
@@ -38,16 +46,16 @@ impl LocalArm {
     pub fn new(thread: ServoThread, handle: ServoHandle, status: StatusReader) -> Self {
         let heartbeat = handle.heartbeat();
         Self {
-            thread: Some(thread),
-            handle,
-            status,
+            thread: Mutex::new(Some(thread)),
+            handle: Mutex::new(handle),
+            status: Mutex::new(status),
             heartbeat,
         }
     }
 
     /// The raw newest loop status.
-    pub fn status(&mut self) -> puma_servo::Status {
-        self.status.read()
+    pub fn status(&self) -> puma_servo::Status {
+        lock(&self.status).read()
     }
 
     /// The heartbeat the loop watches (for a network node relaying a remote commander's).
@@ -57,9 +65,9 @@ impl LocalArm {
 
     /// Writes a teleoperation command and starts streaming if the arm is holding. The twist
     /// must be finite (the caller validates).
-    pub fn stream(&mut self, twist: [f64; 6]) -> Result<(), TaskError> {
-        self.handle.stream(twist);
-        let s = self.status.read();
+    pub fn stream(&self, twist: [f64; 6]) -> Result<(), TaskError> {
+        lock(&self.handle).stream(twist);
+        let s = self.status();
         if s.state == puma_servo::ServoState::Streaming {
             return Ok(());
         }
@@ -67,21 +75,25 @@ impl LocalArm {
     }
 
     /// Stops the loop thread (controlled stop, amplifiers off, brakes on, logs drained).
-    pub fn shutdown(&mut self) -> std::io::Result<Option<puma_servo::ServoRunSummary>> {
-        match self.thread.take() {
+    pub fn shutdown(&self) -> std::io::Result<Option<puma_servo::ServoRunSummary>> {
+        let thread = lock(&self.thread).take();
+        match thread {
             Some(t) => t.shutdown().map(Some),
             None => Ok(None),
         }
     }
 
-    fn command(&mut self, command: Command) -> Result<(), TaskError> {
-        let before = self.status.read();
-        if self.handle.send(command).is_err() {
+    /// Sends a command and waits until the loop has taken it; a refusal is an error.
+    pub fn command(&self, command: Command) -> Result<(), TaskError> {
+        // One sender at a time, so that the counters below describe this command.
+        let mut handle = lock(&self.handle);
+        let before = self.status();
+        if handle.send(command).is_err() {
             return Err(TaskError::busy("the servo loop's command queue is full"));
         }
         let started = Instant::now();
         loop {
-            let now = self.status.read();
+            let now = self.status();
             if now.commands_handled > before.commands_handled {
                 if now.rejected_commands > before.rejected_commands {
                     let why = now
@@ -93,7 +105,7 @@ impl LocalArm {
                 }
                 return Ok(());
             }
-            if self.thread.as_ref().is_none_or(|t| !t.is_running()) {
+            if lock(&self.thread).as_ref().is_none_or(|t| !t.is_running()) {
                 return Err(TaskError::link("the servo loop is not running"));
             }
             if started.elapsed() > COMMAND_TIMEOUT {
@@ -107,24 +119,13 @@ impl LocalArm {
     }
 }
 
-impl Drop for LocalArm {
-    fn drop(&mut self) {
-        let _ = self.shutdown();
-    }
-}
-
 impl ArmLink for LocalArm {
     fn state(&mut self) -> Result<ArmState, TaskError> {
-        Ok(ArmState::from_status(&self.status.read()))
+        Ok(LocalArm::state(self))
     }
 
     fn request(&mut self, request: &ControlRequest) -> Result<ControlAck, TaskError> {
-        let calibration = self.request_inner(request)?;
-        Ok(ControlAck {
-            version: crate::wire::API_VERSION,
-            motion_id: self.status.read().motion.motion_id,
-            calibration,
-        })
+        LocalArm::request(self, request)
     }
 
     fn beat(&mut self) {
@@ -132,9 +133,45 @@ impl ArmLink for LocalArm {
     }
 }
 
+/// A [`LocalArm`] shared with others (e.g. a network node serving it too).
+impl ArmLink for Arc<LocalArm> {
+    fn state(&mut self) -> Result<ArmState, TaskError> {
+        Ok(LocalArm::state(self))
+    }
+
+    fn request(&mut self, request: &ControlRequest) -> Result<ControlAck, TaskError> {
+        LocalArm::request(self, request)
+    }
+
+    fn beat(&mut self) {
+        self.heartbeat.beat();
+    }
+}
+
+impl Drop for LocalArm {
+    fn drop(&mut self) {
+        let _ = self.shutdown();
+    }
+}
+
 impl LocalArm {
+    /// The newest state, as published.
+    pub fn state(&self) -> ArmState {
+        ArmState::from_status(&self.status())
+    }
+
+    /// Carries out a control request: see [`ArmLink::request`].
+    pub fn request(&self, request: &ControlRequest) -> Result<ControlAck, TaskError> {
+        let calibration = self.request_inner(request)?;
+        Ok(ControlAck {
+            version: crate::wire::API_VERSION,
+            motion_id: self.status().motion.motion_id,
+            calibration,
+        })
+    }
+
     fn request_inner(
-        &mut self,
+        &self,
         request: &ControlRequest,
     ) -> Result<Option<CalibrationSummary>, TaskError> {
         match request {
@@ -152,7 +189,8 @@ impl LocalArm {
                 }
                 let started = Instant::now();
                 loop {
-                    if let Some(outcome) = self.handle.take_calibration() {
+                    let outcome = lock(&self.handle).take_calibration();
+                    if let Some(outcome) = outcome {
                         return match outcome {
                             Ok(report) => {
                                 let summary = CalibrationSummary {
@@ -176,7 +214,9 @@ impl LocalArm {
                                         .iter()
                                         .enumerate()
                                         .filter_map(|(i, j)| {
-                                            j.as_ref().err().map(|e| format!("joint {}: {e}", i + 1))
+                                            j.as_ref()
+                                                .err()
+                                                .map(|e| format!("joint {}: {e}", i + 1))
                                         })
                                         .collect();
                                     Err(TaskError::fault(format!(
@@ -207,5 +247,4 @@ impl LocalArm {
             ControlRequest::Reset => self.command(Command::Reset).map(|_| None),
         }
     }
-
 }

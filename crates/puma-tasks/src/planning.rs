@@ -104,7 +104,11 @@ pub fn validate_path(
 
 /// Plans `knots` with the first Cartesian knot solved nearest `start_q` (rad), validates the
 /// result densely and reports it.
-pub fn plan_knots(model: &Model, knots: &KnotFile, start_q: JointVector) -> Result<PlanReport, TaskError> {
+pub fn plan_knots(
+    model: &Model,
+    knots: &KnotFile,
+    start_q: JointVector,
+) -> Result<PlanReport, TaskError> {
     knots
         .validate()
         .map_err(|e| TaskError::invalid("knots", e.to_string()))?;
@@ -112,8 +116,7 @@ pub fn plan_knots(model: &Model, knots: &KnotFile, start_q: JointVector) -> Resu
         start_q,
         ..PlanOptions::default()
     };
-    let (planned, path) =
-        plan_path(model, knots, &options, 1e-3).map_err(TaskError::infeasible)?;
+    let (planned, path) = plan_path(model, knots, &options, 1e-3).map_err(TaskError::infeasible)?;
     let knot_times: Vec<f64> = planned.knots.iter().map(|k| k.t_s).collect();
     let peaks = validate_path(model, &path, &knot_times)?;
     let limits = plan_limits(model);

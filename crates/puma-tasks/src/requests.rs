@@ -7,11 +7,21 @@ use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
 use crate::error::TaskError;
-use crate::wire::{check_version, ControllerSpec, PathSpec, MAX_MESSAGE_BYTES, MAX_PATH_DURATION_S};
+use crate::wire::{
+    check_version, ControllerSpec, PathSpec, MAX_MESSAGE_BYTES, MAX_PATH_DURATION_S,
+};
 
 /// The task names, as in `puma/<arm>/task/<name>`.
 pub const TASK_NAMES: [&str; 9] = [
-    "calibrate", "home", "move", "plan", "follow", "hold", "stop", "controller", "cancel",
+    "calibrate",
+    "home",
+    "move",
+    "plan",
+    "follow",
+    "hold",
+    "stop",
+    "controller",
+    "cancel",
 ];
 
 /// Where a move goes.
@@ -120,6 +130,8 @@ pub struct TaskRequest {
     pub mode: QueueMode,
     /// Reply when the task is done (default) or as soon as it is queued.
     pub wait: bool,
+    /// The client's liveliness token name: if the client vanishes, its tasks are cancelled.
+    pub client_id: Option<String>,
 }
 
 fn body<T: DeserializeOwned>(value: serde_json::Value) -> Result<T, TaskError> {
@@ -227,7 +239,9 @@ pub fn parse_task(name: &str, payload: &[u8]) -> Result<TaskRequest, TaskError> 
         Some(v) => Some(
             v.as_u64()
                 .and_then(|v| u32::try_from(v).ok())
-                .ok_or_else(|| TaskError::invalid("version", format!("{v} is not a version number")))?,
+                .ok_or_else(|| {
+                    TaskError::invalid("version", format!("{v} is not a version number"))
+                })?,
         ),
     };
     check_version(version)?;
@@ -240,7 +254,30 @@ pub fn parse_task(name: &str, payload: &[u8]) -> Result<TaskRequest, TaskError> 
     let wait = match object.remove("wait") {
         None => true,
         Some(serde_json::Value::Bool(b)) => b,
-        Some(v) => return Err(TaskError::invalid("wait", format!("{v}: expected true or false"))),
+        Some(v) => {
+            return Err(TaskError::invalid(
+                "wait",
+                format!("{v}: expected true or false"),
+            ))
+        }
+    };
+    let client_id = match object.remove("client_id") {
+        None => None,
+        Some(serde_json::Value::String(id))
+            if !id.is_empty()
+                && id.len() <= 64
+                && id
+                    .chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') =>
+        {
+            Some(id)
+        }
+        Some(v) => {
+            return Err(TaskError::invalid(
+                "client_id",
+                format!("{v}: expected 1 to 64 letters, digits, - or _"),
+            ))
+        }
     };
     let rest = serde_json::Value::Object(object);
     let task = match name {
@@ -336,7 +373,12 @@ pub fn parse_task(name: &str, payload: &[u8]) -> Result<TaskRequest, TaskError> 
         }
         _ => unreachable!("checked against TASK_NAMES"),
     };
-    Ok(TaskRequest { task, mode, wait })
+    Ok(TaskRequest {
+        task,
+        mode,
+        wait,
+        client_id,
+    })
 }
 
 /// A joint vector from an array (rad).

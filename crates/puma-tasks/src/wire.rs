@@ -99,7 +99,11 @@ impl PathSpec {
             } => KnotTrajectory::from_segments(times_s.clone(), coefficients.clone())
                 .map(JointPath::Polynomial)
                 .map_err(|e| TaskError::invalid("path", e.to_string()))?,
-            PathSpec::Hermite { t_s, q_rad, qd_rad_s } => {
+            PathSpec::Hermite {
+                t_s,
+                q_rad,
+                qd_rad_s,
+            } => {
                 if t_s.len() != q_rad.len() || t_s.len() != qd_rad_s.len() {
                     return Err(TaskError::invalid(
                         "path",
@@ -254,8 +258,20 @@ impl ControllerSpec {
                     return refuse("a1_per_s2/a2_per_s");
                 }
                 let paper = Pd::paper();
-                let kp = pd_vec("kp_nm_per_rad", self.kp_nm_per_rad, *paper.kp(), KP_MAX, false)?;
-                let kd = pd_vec("kd_nm_s_per_rad", self.kd_nm_s_per_rad, *paper.kd(), KD_MAX, true)?;
+                let kp = pd_vec(
+                    "kp_nm_per_rad",
+                    self.kp_nm_per_rad,
+                    *paper.kp(),
+                    KP_MAX,
+                    false,
+                )?;
+                let kd = pd_vec(
+                    "kd_nm_s_per_rad",
+                    self.kd_nm_s_per_rad,
+                    *paper.kd(),
+                    KD_MAX,
+                    true,
+                )?;
                 Ok(if kind == ControllerKind::Pd {
                     AnyController::Pd(Pd::new(kp, kd))
                 } else {
@@ -401,7 +417,13 @@ impl From<&MotionStats> for MotionReport {
             rms_torque_nm: m.rms_torque_nm(),
             peak_torque_nm: m.max_torque_nm,
             energy_j: m.energy_j,
-            min_position_margin_rad: m.min_position_margin_rad.map(|v| if v.is_finite() { v } else { 0.0 }),
+            min_position_margin_rad: m.min_position_margin_rad.map(|v| {
+                if v.is_finite() {
+                    v
+                } else {
+                    0.0
+                }
+            }),
             max_velocity_fraction: m.max_velocity_fraction,
             max_torque_fraction: m.max_torque_fraction,
             max_lateness_us: m.max_lateness_us,
@@ -472,7 +494,9 @@ impl ArmState {
     /// The published form of a loop status.
     pub fn from_status(s: &Status) -> Self {
         let (fault, fault_detail) = match s.state {
-            ServoState::Fault { reason } => (Some(reason.name().to_string()), Some(reason.to_string())),
+            ServoState::Fault { reason } => {
+                (Some(reason.name().to_string()), Some(reason.to_string()))
+            }
             _ => (None, None),
         };
         Self {

@@ -58,7 +58,11 @@ fn table2_with_both_paper_controllers_returns_evaluations_that_show_the_papers_r
     let plan = run(&ex, "plan", &format!(r#"{{"version":1,"knots":{knots}}}"#));
     assert!(plan.ok, "{plan:?}");
     let report = plan.plan.unwrap();
-    assert!((report.duration_s - 11.0).abs() < 1e-9, "{}", report.duration_s);
+    assert!(
+        (report.duration_s - 11.0).abs() < 1e-9,
+        "{}",
+        report.duration_s
+    );
     assert_eq!(report.knots.len(), 4);
     // The predicted peaks against an independent dense sampling of the same path.
     let path = report.path.to_path().unwrap();
@@ -79,16 +83,28 @@ fn table2_with_both_paper_controllers_returns_evaluations_that_show_the_papers_r
     let path_json = serde_json::to_string(&report.path).unwrap();
     let mut dynamic = Vec::new();
     for controller in ["pd", "ct"] {
-        let c = run(&ex, "controller", &format!(r#"{{"version":1,"name":"{controller}"}}"#));
+        let c = run(
+            &ex,
+            "controller",
+            &format!(r#"{{"version":1,"name":"{controller}"}}"#),
+        );
         assert!(c.ok, "{c:?}");
-        let f = run(&ex, "follow", &format!(r#"{{"version":1,"path":{path_json}}}"#));
+        let f = run(
+            &ex,
+            "follow",
+            &format!(r#"{{"version":1,"path":{path_json}}}"#),
+        );
         assert!(f.ok, "{controller}: {f:?}");
         let e = f.evaluation.unwrap();
         assert_eq!(e.controller, controller);
         assert!((e.duration_s - 11.0).abs() < 0.01, "{}", e.duration_s);
         assert!(e.energy_j > 1.0);
         assert!(e.timing.ticks >= 11_000);
-        assert!(e.final_position_error_m < 0.02, "{}", e.final_position_error_m);
+        assert!(
+            e.final_position_error_m < 0.02,
+            "{}",
+            e.final_position_error_m
+        );
         let rms3 = (e.rms_error_rad[..3].iter().map(|v| v * v).sum::<f64>() / 3.0).sqrt();
         dynamic.push(rms3);
         // Every follow after the first starts at the end of Table 2, its own start: the
@@ -114,7 +130,10 @@ fn a_cancelled_move_stops_within_the_limits_and_reports_why() {
     std::thread::sleep(std::time::Duration::from_millis(1500));
     let cancel = run(&ex, "cancel", &format!(r#"{{"version":1,"task_id":{id}}}"#));
     let moved = rx.recv().unwrap();
-    assert!(cancel.ok && cancel.cancelled == Some(vec![id]), "{cancel:?} {moved:?}");
+    assert!(
+        cancel.ok && cancel.cancelled == Some(vec![id]),
+        "{cancel:?} {moved:?}"
+    );
     assert!(!moved.ok);
     assert_eq!(moved.error.as_ref().unwrap().code, "cancelled");
     let e = moved.evaluation.unwrap();
@@ -133,19 +152,32 @@ fn preemption_stops_the_running_task_and_runs_the_new_one() {
     let ex = executor(Pacing::WallClock);
     assert!(run(&ex, "calibrate", r#"{"version":1}"#).ok);
     let (tx, rx) = std::sync::mpsc::channel();
-    let first = parse_task("move", br#"{"version":1,"joint_rad":[1.0,0.5,-1.5,0,0,0],"duration_s":4.0}"#)
-        .unwrap();
+    let first = parse_task(
+        "move",
+        br#"{"version":1,"joint_rad":[1.0,0.5,-1.5,0,0,0],"duration_s":4.0}"#,
+    )
+    .unwrap();
     let queued = parse_task("home", br#"{"version":1,"pose":"zero"}"#).unwrap();
     let tx2 = tx.clone();
     ex.submit(first, Box::new(move |o| tx.send(o).unwrap()));
     ex.submit(queued, Box::new(move |o| tx2.send(o).unwrap()));
     std::thread::sleep(std::time::Duration::from_millis(800));
-    let home = run(&ex, "home", r#"{"version":1,"pose":"ready","mode":"preempt"}"#);
+    let home = run(
+        &ex,
+        "home",
+        r#"{"version":1,"pose":"ready","mode":"preempt"}"#,
+    );
     let a = rx.recv().unwrap();
     let b = rx.recv().unwrap();
     let (moved, zero) = if a.task == "move" { (a, b) } else { (b, a) };
     assert!(
-        !moved.ok && moved.error.as_ref().unwrap().message.starts_with("pre-empted by task"),
+        !moved.ok
+            && moved
+                .error
+                .as_ref()
+                .unwrap()
+                .message
+                .starts_with("pre-empted by task"),
         "{moved:?}"
     );
     assert!(!zero.ok && zero.error.unwrap().code == "cancelled");
@@ -163,7 +195,11 @@ fn impossible_moves_are_refused_before_anything_moves() {
     assert!(!before.ok);
     assert_eq!(before.error.unwrap().code, "rejected", "not calibrated yet");
     assert!(run(&ex, "calibrate", r#"{"version":1}"#).ok);
-    let far = run(&ex, "move", r#"{"version":1,"position_m":[3.0,0,0],"oat_deg":[0,90,0]}"#);
+    let far = run(
+        &ex,
+        "move",
+        r#"{"version":1,"position_m":[3.0,0,0],"oat_deg":[0,90,0]}"#,
+    );
     let err = far.error.unwrap();
     assert_eq!(err.code, "infeasible");
     assert!(err.message.contains("cannot be reached"), "{}", err.message);
@@ -171,7 +207,11 @@ fn impossible_moves_are_refused_before_anything_moves() {
     let err = limit.error.unwrap();
     assert_eq!(err.code, "infeasible");
     assert!(err.message.contains("joint 1"), "{}", err.message);
-    let short = run(&ex, "move", r#"{"version":1,"joint_rad":[1.5,0,0,0,0,0],"duration_s":0.1}"#);
+    let short = run(
+        &ex,
+        "move",
+        r#"{"version":1,"joint_rad":[1.5,0,0,0,0,0],"duration_s":0.1}"#,
+    );
     assert!(short.error.unwrap().message.contains("too short"));
     // A Cartesian move in the paper's task frame to Table 2's second knot reaches it (with
     // the full computed torque: the paper's PD has no gravity term and sags by centimetres).
@@ -192,22 +232,70 @@ fn malformed_requests_get_precise_errors() {
         ("move", "{", "payload"),
         ("move", "[1,2]", "payload"),
         ("move", r#"{"joint_rad":[0,0,0,0,0,0]}"#, "version"),
-        ("move", r#"{"version":2,"joint_rad":[0,0,0,0,0,0]}"#, "version"),
+        (
+            "move",
+            r#"{"version":2,"joint_rad":[0,0,0,0,0,0]}"#,
+            "version",
+        ),
         ("move", r#"{"version":1,"joint_rad":[0,0,0]}"#, "body"),
-        ("move", r#"{"version":1,"joint_rad":["a",0,0,0,0,0]}"#, "body"),
-        ("move", r#"{"version":1,"joint_rad":[0,0,0,0,0,1e400]}"#, "payload"),
-        ("move", r#"{"version":1,"joint_rad":[0,0,0,0,0,20]}"#, "joint_rad[5]"),
-        ("move", r#"{"version":1,"joint_rad":[0,0,0,0,0,0],"speed_fraction":1.5}"#, "speed_fraction"),
-        ("move", r#"{"version":1,"joint_rad":[0,0,0,0,0,0],"duration_s":-1}"#, "duration_s"),
-        ("move", r#"{"version":1,"joint_rad":[0,0,0,0,0,0],"colour":"red"}"#, "body"),
+        (
+            "move",
+            r#"{"version":1,"joint_rad":["a",0,0,0,0,0]}"#,
+            "body",
+        ),
+        (
+            "move",
+            r#"{"version":1,"joint_rad":[0,0,0,0,0,1e400]}"#,
+            "payload",
+        ),
+        (
+            "move",
+            r#"{"version":1,"joint_rad":[0,0,0,0,0,20]}"#,
+            "joint_rad[5]",
+        ),
+        (
+            "move",
+            r#"{"version":1,"joint_rad":[0,0,0,0,0,0],"speed_fraction":1.5}"#,
+            "speed_fraction",
+        ),
+        (
+            "move",
+            r#"{"version":1,"joint_rad":[0,0,0,0,0,0],"duration_s":-1}"#,
+            "duration_s",
+        ),
+        (
+            "move",
+            r#"{"version":1,"joint_rad":[0,0,0,0,0,0],"colour":"red"}"#,
+            "body",
+        ),
         ("move", r#"{"version":1}"#, "target"),
-        ("move", r#"{"version":1,"position_m":[0,0,0],"oat_deg":[0,0,0],"frame":"moon"}"#, "frame"),
+        (
+            "move",
+            r#"{"version":1,"position_m":[0,0,0],"oat_deg":[0,0,0],"frame":"moon"}"#,
+            "frame",
+        ),
         ("home", r#"{"version":1,"pose":"attic"}"#, "pose"),
         ("controller", r#"{"version":1,"name":"pid"}"#, "name"),
-        ("controller", r#"{"version":1,"name":"pd","kp_nm_per_rad":[1,1,1,1,1,-1]}"#, "kp_nm_per_rad[5]"),
-        ("controller", r#"{"version":1,"name":"ct","kp_nm_per_rad":[1,1,1,1,1,1]}"#, "kp_nm_per_rad/kd_nm_s_per_rad"),
-        ("follow", r#"{"version":1,"path":{"kind":"polynomial","times_s":[0],"coefficients":[]}}"#, "path"),
-        ("follow", r#"{"version":1,"path":{"kind":"hermite","t_s":[0,1],"q_rad":[[0,0,0,0,0,0]],"qd_rad_s":[[0,0,0,0,0,0]]}}"#, "path"),
+        (
+            "controller",
+            r#"{"version":1,"name":"pd","kp_nm_per_rad":[1,1,1,1,1,-1]}"#,
+            "kp_nm_per_rad[5]",
+        ),
+        (
+            "controller",
+            r#"{"version":1,"name":"ct","kp_nm_per_rad":[1,1,1,1,1,1]}"#,
+            "kp_nm_per_rad/kd_nm_s_per_rad",
+        ),
+        (
+            "follow",
+            r#"{"version":1,"path":{"kind":"polynomial","times_s":[0],"coefficients":[]}}"#,
+            "path",
+        ),
+        (
+            "follow",
+            r#"{"version":1,"path":{"kind":"hermite","t_s":[0,1],"q_rad":[[0,0,0,0,0,0]],"qd_rad_s":[[0,0,0,0,0,0]]}}"#,
+            "path",
+        ),
         ("plan", r#"{"version":1,"knots":{"knots":[]}}"#, "knots"),
         ("dance", r#"{"version":1}"#, "task"),
         ("stop", r#"{"version":1,"mode":"sideways"}"#, "mode"),
@@ -219,6 +307,9 @@ fn malformed_requests_get_precise_errors() {
         assert_eq!(err.field.as_deref(), Some(*field), "{name} {body}: {err}");
     }
     let big = vec![b' '; puma_tasks::wire::MAX_MESSAGE_BYTES + 1];
-    assert_eq!(parse_task("move", &big).unwrap_err().field.as_deref(), Some("payload"));
+    assert_eq!(
+        parse_task("move", &big).unwrap_err().field.as_deref(),
+        Some("payload")
+    );
     let _ = JointVector::zeros();
 }

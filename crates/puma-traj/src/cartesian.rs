@@ -427,7 +427,13 @@ impl Trajectory for HermitePath {
         let tau = t - self.times_s[i - 1];
         let mut sp = Setpoint::rest(JointVector::zeros());
         for j in 0..N_JOINTS {
-            let c = cubic_coefficients(self.q[i - 1][j], self.qd[i - 1][j], self.q[i][j], self.qd[i][j], h);
+            let c = cubic_coefficients(
+                self.q[i - 1][j],
+                self.qd[i - 1][j],
+                self.q[i][j],
+                self.qd[i][j],
+                h,
+            );
             sp.q[j] = c[0] + tau * (c[1] + tau * (c[2] + tau * c[3]));
             sp.qd[j] = c[1] + tau * (2.0 * c[2] + tau * 3.0 * c[3]);
             sp.qdd[j] = 2.0 * c[2] + tau * 6.0 * c[3];

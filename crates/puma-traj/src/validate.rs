@@ -371,24 +371,29 @@ pub fn validate_trajectory(
                     };
                 }
             }
-            let mut consider = |qi: usize, quantity: Quantity, value: f64, limit: f64, excess: f64| {
-                // NaN counts as the worst excess of all.
-                let excess = if excess.is_nan() { f64::INFINITY } else { excess };
-                if excess > 0.0 && worst[qi][j].is_none_or(|(e, _)| excess > e) {
-                    worst[qi][j] = Some((
-                        excess,
-                        Violation {
-                            quantity,
-                            segment,
-                            at_knot,
-                            joint: j + 1,
-                            t_s: t,
-                            value,
-                            limit,
-                        },
-                    ));
-                }
-            };
+            let mut consider =
+                |qi: usize, quantity: Quantity, value: f64, limit: f64, excess: f64| {
+                    // NaN counts as the worst excess of all.
+                    let excess = if excess.is_nan() {
+                        f64::INFINITY
+                    } else {
+                        excess
+                    };
+                    if excess > 0.0 && worst[qi][j].is_none_or(|(e, _)| excess > e) {
+                        worst[qi][j] = Some((
+                            excess,
+                            Violation {
+                                quantity,
+                                segment,
+                                at_knot,
+                                joint: j + 1,
+                                t_s: t,
+                                value,
+                                limit,
+                            },
+                        ));
+                    }
+                };
             if s.q[j].is_nan() || s.q[j] < lower[j] {
                 consider(0, Quantity::Position, s.q[j], lower[j], lower[j] - s.q[j]);
             } else if s.q[j] > upper[j] {
@@ -396,14 +401,20 @@ pub fn validate_trajectory(
             }
             for (qi, quantity, v, lim) in [
                 (1, Quantity::Velocity, s.qd[j], limits.max_velocity_rad_s[j]),
-                (2, Quantity::Acceleration, s.qdd[j], limits.max_acceleration_rad_s2[j]),
+                (
+                    2,
+                    Quantity::Acceleration,
+                    s.qdd[j],
+                    limits.max_acceleration_rad_s2[j],
+                ),
                 (3, Quantity::Torque, torque[j], limits.max_torque_nm[j]),
             ] {
                 consider(qi, quantity, v, lim.copysign(v), v.abs() - lim);
             }
         }
     }
-    let mut violations: Vec<Violation> = worst.iter().flatten().flatten().map(|(_, v)| *v).collect();
+    let mut violations: Vec<Violation> =
+        worst.iter().flatten().flatten().map(|(_, v)| *v).collect();
     if violations.is_empty() {
         Ok(peaks)
     } else {

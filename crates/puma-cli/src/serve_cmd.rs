@@ -1,0 +1,253 @@
+//! `puma serve` and `puma node`: the network nodes.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use puma_control::AnyController;
+use puma_hw::IoConfig;
+use puma_model::Model;
+use puma_net::{open_session, ControlNode, Keys, NetOptions, PlannerNode, RemoteArm, TaskNode};
+use puma_servo::{LogFiles, ServoConfig, ServoLoop, ServoThread, ThreadOptions};
+use puma_sim::{FaultSpec, Pacing, SimOptions, SimulatedArm};
+use puma_tasks::{LocalArm, TaskExecutor};
+
+/// How a node joins the network.
+#[derive(clap::Args, Debug, Clone)]
+pub struct NetArgs {
+    /// The arm's name in the key expressions `puma/<arm>/...`.
+    #[arg(long, default_value = "puma560")]
+    pub arm: String,
+    /// Zenoh endpoint to listen on (repeatable).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub listen: Vec<String>,
+    /// Zenoh endpoint to connect to (repeatable).
+    #[arg(long, value_name = "ENDPOINT")]
+    pub connect: Vec<String>,
+    /// A Zenoh configuration file (JSON5), e.g. config/zenoh-acl.json5 for authentication and
+    /// access control.
+    #[arg(long, value_name = "FILE")]
+    pub zenoh_config: Option<PathBuf>,
+    /// Stop after this many seconds (default: until SIGINT/SIGTERM).
+    #[arg(long, value_name = "SECONDS")]
+    pub exit_after: Option<f64>,
+}
+
+/// The control node's arm and loop.
+#[derive(clap::Args, Debug, Clone)]
+pub struct ControlArgs {
+    /// Servo rate (Hz).
+    #[arg(long, default_value_t = 1000.0)]
+    pub rate: f64,
+    /// State publication rate (Hz), 1 to 1000.
+    #[arg(long, default_value_t = 100.0)]
+    pub state_rate: f64,
+    /// Controller at start.
+    #[arg(long, default_value = "pd")]
+    pub controller: String,
+    /// Seed of the simulated arm's power-on state.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Inject a simulator fault (see `puma calibrate --help`). Repeatable.
+    #[arg(long, value_name = "FAULT", value_parser = crate::parse_fault)]
+    pub inject: Vec<FaultSpec>,
+    /// Write the servo log (every tick) to DIR/run.mcap and DIR/run.csv.
+    #[arg(long, value_name = "DIR")]
+    pub log_dir: Option<PathBuf>,
+    /// Stop a trajectory when the commanding node's heartbeat is silent this long (ms).
+    #[arg(long, default_value_t = 250.0)]
+    pub heartbeat_timeout_ms: f64,
+}
+
+fn stop_flag() -> anyhow::Result<Arc<AtomicBool>> {
+    let flag = Arc::new(AtomicBool::new(false));
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(signal, flag.clone()).context("installing signal handlers")?;
+    }
+    Ok(flag)
+}
+
+fn wait_for_stop(net: &NetArgs) -> anyhow::Result<()> {
+    let flag = stop_flag()?;
+    let started = Instant::now();
+    while !flag.load(Ordering::Relaxed) {
+        if net
+            .exit_after
+            .is_some_and(|s| started.elapsed().as_secs_f64() >= s)
+        {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    Ok(())
+}
+
+fn net_options(net: &NetArgs, default_listen: bool) -> NetOptions {
+    let listen = if net.listen.is_empty()
+        && net.connect.is_empty()
+        && default_listen
+        && net.zenoh_config.is_none()
+    {
+        vec![puma_net::DEFAULT_ENDPOINT.to_string()]
+    } else {
+        net.listen.clone()
+    };
+    NetOptions {
+        config_file: net.zenoh_config.clone(),
+        listen,
+        connect: net.connect.clone(),
+    }
+}
+
+fn start_arm(model: &Model, args: &ControlArgs) -> anyhow::Result<Arc<LocalArm>> {
+    if !(args.rate.is_finite() && (50.0..=20_000.0).contains(&args.rate)) {
+        anyhow::bail!("--rate {}: must be between 50 and 20000 Hz", args.rate);
+    }
+    if !(args.heartbeat_timeout_ms.is_finite()
+        && (20.0..=10_000.0).contains(&args.heartbeat_timeout_ms))
+    {
+        anyhow::bail!(
+            "--heartbeat-timeout-ms {}: must be between 20 and 10000",
+            args.heartbeat_timeout_ms
+        );
+    }
+    let controller = AnyController::by_name(&args.controller)
+        .map_err(|e| anyhow::anyhow!("--controller: {e}"))?;
+    let arm = SimulatedArm::new(SimOptions {
+        seed: args.seed,
+        pacing: Pacing::WallClock,
+        faults: args.inject.clone(),
+        ..SimOptions::default()
+    });
+    let config = ServoConfig {
+        rate_hz: args.rate,
+        realtime: true,
+        heartbeat_timeout_s: Some(args.heartbeat_timeout_ms * 1e-3),
+        log: match &args.log_dir {
+            Some(dir) => {
+                std::fs::create_dir_all(dir)
+                    .with_context(|| format!("creating {}", dir.display()))?;
+                LogFiles {
+                    mcap: Some(dir.join("run.mcap")),
+                    csv: Some(dir.join("run.csv")),
+                }
+            }
+            None => LogFiles::default(),
+        },
+        ..ServoConfig::default()
+    };
+    let servo = ServoLoop::new(
+        arm,
+        model.clone(),
+        &IoConfig::puma560(),
+        Box::new(controller),
+        config,
+    )
+    .context("starting the servo loop")?;
+    let (thread, handle, status) = ServoThread::spawn(
+        servo,
+        ThreadOptions {
+            realtime_priority: Some(80),
+        },
+    )
+    .context("starting the servo thread")?;
+    Ok(Arc::new(LocalArm::new(thread, handle, status)))
+}
+
+fn finish_control(control: ControlNode) -> anyhow::Result<()> {
+    if let Some(summary) = control.shutdown()? {
+        println!(
+            "{}",
+            serde_json::json!({
+                "log": summary.log,
+                "timing": summary.timing,
+                "final_state": summary.last_status.state.name(),
+            })
+        );
+        if summary.log.dropped > 0 {
+            eprintln!(
+                "puma: {} log records were dropped (the disk did not keep up)",
+                summary.log.dropped
+            );
+        }
+    }
+    Ok(())
+}
+
+/// `puma serve`: the control, planning and task nodes in one process on the simulated arm.
+pub fn serve(model: &Model, net: &NetArgs, control_args: &ControlArgs) -> anyhow::Result<()> {
+    let keys = Keys::new(&net.arm)?;
+    let options = net_options(net, true);
+    let arm = start_arm(model, control_args)?;
+    let session = open_session(&options)?;
+    let control = ControlNode::start(&session, &keys, arm.clone(), control_args.state_rate)?;
+    let planner = PlannerNode::start(&session, &keys, model.clone())?;
+    let executor = TaskExecutor::spawn(Box::new(arm.clone()), model.clone())?;
+    let tasks = TaskNode::start(&session, &keys, executor, false)?;
+    eprintln!(
+        "puma serve: arm {} listening on {}; state on {} at {} Hz; tasks on {}; Ctrl-C stops",
+        keys.arm,
+        if options.listen.is_empty() {
+            "the configured endpoints".to_string()
+        } else {
+            options.listen.join(", ")
+        },
+        keys.state(),
+        control_args.state_rate,
+        keys.task("*"),
+    );
+    wait_for_stop(net)?;
+    drop(tasks);
+    drop(planner);
+    finish_control(control)?;
+    puma_net::close_session(session);
+    Ok(())
+}
+
+/// `puma node control`.
+pub fn control_node(
+    model: &Model,
+    net: &NetArgs,
+    control_args: &ControlArgs,
+) -> anyhow::Result<()> {
+    let keys = Keys::new(&net.arm)?;
+    let arm = start_arm(model, control_args)?;
+    let session = open_session(&net_options(net, true))?;
+    let control = ControlNode::start(&session, &keys, arm, control_args.state_rate)?;
+    eprintln!(
+        "puma node control: arm {} serving {}",
+        keys.arm,
+        keys.control()
+    );
+    wait_for_stop(net)?;
+    finish_control(control)?;
+    puma_net::close_session(session);
+    Ok(())
+}
+
+/// `puma node planner`.
+pub fn planner_node(model: &Model, net: &NetArgs) -> anyhow::Result<()> {
+    let keys = Keys::new(&net.arm)?;
+    let session = open_session(&net_options(net, false))?;
+    let _planner = PlannerNode::start(&session, &keys, model.clone())?;
+    eprintln!("puma node planner: serving {}", keys.task("plan"));
+    wait_for_stop(net)?;
+    puma_net::close_session(session);
+    Ok(())
+}
+
+/// `puma node task`.
+pub fn task_node(model: &Model, net: &NetArgs, serve_plan: bool) -> anyhow::Result<()> {
+    let keys = Keys::new(&net.arm)?;
+    let session = open_session(&net_options(net, false))?;
+    let remote = RemoteArm::connect(&session, &keys, Duration::from_secs(30))?;
+    let executor = TaskExecutor::spawn(Box::new(remote), model.clone())?;
+    let _tasks = TaskNode::start(&session, &keys, executor, serve_plan)?;
+    eprintln!("puma node task: serving {}", keys.task("*"));
+    wait_for_stop(net)?;
+    drop(_tasks);
+    puma_net::close_session(session);
+    Ok(())
+}

@@ -1,0 +1,295 @@
+//! The control node: the servo loop on the network.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use puma_servo::{ServoRunSummary, Status};
+use puma_tasks::wire::{
+    check_version, stop_cause_name, ArmState, ControlEnvelope, API_VERSION, MAX_MESSAGE_BYTES,
+};
+use puma_tasks::{LocalArm, TaskError};
+use serde::{Deserialize, Serialize};
+use zenoh::Wait;
+
+use crate::keys::Keys;
+
+/// Fastest tool speed a teleoperation command may ask for (m/s).
+pub const MAX_TELEOP_LINEAR_M_S: f64 = 0.5;
+/// Fastest tool rotation a teleoperation command may ask for (rad/s).
+pub const MAX_TELEOP_ANGULAR_RAD_S: f64 = 1.5;
+
+/// One message on `puma/<arm>/teleop`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TeleopCommand {
+    /// [`API_VERSION`].
+    pub version: Option<u32>,
+    /// Tool-point velocity in base axes: vx, vy, vz (m/s), wx, wy, wz (rad/s).
+    pub twist: [f64; 6],
+}
+
+impl TeleopCommand {
+    /// Parses and checks a teleoperation message.
+    pub fn parse(payload: &[u8]) -> Result<Self, TaskError> {
+        if payload.len() > 4096 {
+            return Err(TaskError::invalid(
+                "payload",
+                format!("{} bytes; a teleop command is at most 4096", payload.len()),
+            ));
+        }
+        let c: TeleopCommand = serde_json::from_slice(payload)
+            .map_err(|e| TaskError::invalid("payload", e.to_string()))?;
+        check_version(c.version)?;
+        for (i, v) in c.twist.iter().enumerate() {
+            let max = if i < 3 {
+                MAX_TELEOP_LINEAR_M_S
+            } else {
+                MAX_TELEOP_ANGULAR_RAD_S
+            };
+            if !v.is_finite() || v.abs() > max {
+                return Err(TaskError::invalid(
+                    &format!("twist[{i}]"),
+                    format!("{v} outside [-{max}, {max}]"),
+                ));
+            }
+        }
+        Ok(c)
+    }
+}
+
+/// A running control node. Dropping it undeclares its keys; [`ControlNode::shutdown`] also
+/// stops the arm and closes the log.
+pub struct ControlNode {
+    arm: Arc<LocalArm>,
+    stop: Arc<AtomicBool>,
+    publisher: Option<JoinHandle<()>>,
+    _queryable: zenoh::query::Queryable<()>,
+    _heartbeat: zenoh::pubsub::Subscriber<()>,
+    _teleop: zenoh::pubsub::Subscriber<()>,
+}
+
+fn reply_json(query: &zenoh::query::Query, value: &serde_json::Value) {
+    let key = query.key_expr().clone();
+    if let Err(e) = query.reply(key, value.to_string()).wait() {
+        eprintln!("control node: reply failed: {e}");
+    }
+}
+
+fn error_json(error: &TaskError) -> serde_json::Value {
+    serde_json::json!({"version": API_VERSION, "ok": false, "error": error})
+}
+
+/// Turns the differences between two statuses into events.
+fn events_between(before: &Status, now: &Status) -> Vec<serde_json::Value> {
+    let mut out = Vec::new();
+    if before.state.name() != now.state.name() || before.state != now.state {
+        let (fault, detail) = match now.state {
+            puma_servo::ServoState::Fault { reason } => {
+                (Some(reason.name()), Some(reason.to_string()))
+            }
+            _ => (None, None),
+        };
+        out.push(serde_json::json!({
+            "version": API_VERSION, "t_s": now.t_s, "event": "state",
+            "from": before.state.name(), "to": now.state.name(),
+            "fault": fault, "detail": detail,
+        }));
+    }
+    if now.motion.motion_id != before.motion.motion_id && now.motion.active {
+        out.push(serde_json::json!({
+            "version": API_VERSION, "t_s": now.t_s, "event": "motion-started",
+            "motion_id": now.motion.motion_id,
+        }));
+    }
+    if before.motion.active && !now.motion.active
+        || now.motion.motion_id != before.motion.motion_id && before.motion.active
+    {
+        out.push(serde_json::json!({
+            "version": API_VERSION, "t_s": now.t_s, "event": "motion-ended",
+            "motion_id": before.motion.motion_id,
+            "stop_cause": now.motion.stop_cause.as_ref().filter(|_| now.motion.motion_id == before.motion.motion_id).map(stop_cause_name),
+        }));
+    }
+    if now.rejected_commands > before.rejected_commands {
+        out.push(serde_json::json!({
+            "version": API_VERSION, "t_s": now.t_s, "event": "rejected",
+            "reason": now.last_rejection.as_ref().map(puma_tasks::wire::rejection_text),
+        }));
+    }
+    if now.log_dropped > before.log_dropped {
+        out.push(serde_json::json!({
+            "version": API_VERSION, "t_s": now.t_s, "event": "log-dropped",
+            "dropped": now.log_dropped,
+        }));
+    }
+    out
+}
+
+impl ControlNode {
+    /// Serves `arm` on `session`: state at `state_rate_hz` (1 to 1000 Hz), events, the control
+    /// queryable, teleoperation and the heartbeat.
+    pub fn start(
+        session: &zenoh::Session,
+        keys: &Keys,
+        arm: Arc<LocalArm>,
+        state_rate_hz: f64,
+    ) -> anyhow::Result<Self> {
+        if !(1.0..=1000.0).contains(&state_rate_hz) {
+            anyhow::bail!("state rate {state_rate_hz} Hz: expected 1 to 1000 Hz");
+        }
+        let state_pub = session
+            .declare_publisher(keys.state())
+            .wait()
+            .map_err(|e| anyhow::anyhow!("declaring {}: {e}", keys.state()))?;
+        let events_pub = session
+            .declare_publisher(keys.events())
+            .wait()
+            .map_err(|e| anyhow::anyhow!("declaring {}: {e}", keys.events()))?;
+        let events_pub = Arc::new(events_pub);
+        let stop = Arc::new(AtomicBool::new(false));
+
+        // State and events: the status is read every millisecond (so that no transition is
+        // missed), the state published every `1/state_rate_hz`.
+        let publisher = {
+            let arm = arm.clone();
+            let stop = stop.clone();
+            let events_pub = events_pub.clone();
+            let every = (1000.0 / state_rate_hz).round().max(1.0) as u64;
+            std::thread::Builder::new()
+                .name("puma-state".into())
+                .spawn(move || {
+                    let period = Duration::from_millis(1);
+                    let start = Instant::now();
+                    let mut last = arm.status();
+                    let mut n: u64 = 0;
+                    while !stop.load(Ordering::Acquire) {
+                        let now = arm.status();
+                        for e in events_between(&last, &now) {
+                            let _ = events_pub.put(e.to_string()).wait();
+                        }
+                        if n % every == 0 {
+                            let state = ArmState::from_status(&now);
+                            if let Ok(text) = serde_json::to_string(&state) {
+                                let _ = state_pub.put(text).wait();
+                            }
+                        }
+                        last = now;
+                        n += 1;
+                        let next = start + period * (n as u32);
+                        let now_i = Instant::now();
+                        if next > now_i {
+                            std::thread::sleep(next - now_i);
+                        }
+                    }
+                })?
+        };
+
+        let queryable = {
+            let arm = arm.clone();
+            session
+                .declare_queryable(keys.control())
+                .callback(move |query| {
+                    let payload = query
+                        .payload()
+                        .map(|p| p.to_bytes().into_owned())
+                        .unwrap_or_default();
+                    let request = if payload.len() > MAX_MESSAGE_BYTES {
+                        Err(TaskError::invalid(
+                            "payload",
+                            format!("{} bytes; at most {MAX_MESSAGE_BYTES}", payload.len()),
+                        ))
+                    } else {
+                        serde_json::from_slice::<ControlEnvelope>(&payload)
+                            .map_err(|e| TaskError::invalid("payload", e.to_string()))
+                            .and_then(|env| check_version(env.version).map(|_| env.request))
+                    };
+                    let request = match request {
+                        Ok(r) => r,
+                        Err(e) => return reply_json(&query, &error_json(&e)),
+                    };
+                    let arm = arm.clone();
+                    let answer = move |query: zenoh::query::Query| match arm.request(&request) {
+                        Ok(ack) => reply_json(
+                            &query,
+                            &serde_json::json!({"version": API_VERSION, "ok": true, "ack": ack}),
+                        ),
+                        Err(e) => reply_json(&query, &error_json(&e)),
+                    };
+                    if matches!(
+                        serde_json::from_slice::<ControlEnvelope>(&payload).map(|e| e.request),
+                        Ok(puma_tasks::wire::ControlRequest::Calibrate)
+                    ) {
+                        // Calibration takes seconds: not on Zenoh's callback thread.
+                        std::thread::spawn(move || answer(query));
+                    } else {
+                        answer(query);
+                    }
+                })
+                .wait()
+                .map_err(|e| anyhow::anyhow!("declaring {}: {e}", keys.control()))?
+        };
+
+        let heartbeat = {
+            let beat = arm.heartbeat();
+            session
+                .declare_subscriber(keys.heartbeat())
+                .callback(move |_sample| beat.beat())
+                .wait()
+                .map_err(|e| anyhow::anyhow!("declaring {}: {e}", keys.heartbeat()))?
+        };
+
+        let teleop = {
+            let arm = arm.clone();
+            let events_pub = events_pub.clone();
+            session
+                .declare_subscriber(keys.teleop())
+                .callback(move |sample| {
+                    let payload = sample.payload().to_bytes();
+                    let result = TeleopCommand::parse(&payload).and_then(|c| arm.stream(c.twist));
+                    if let Err(e) = result {
+                        let event = serde_json::json!({
+                            "version": API_VERSION, "event": "teleop-refused", "error": e,
+                        });
+                        let _ = events_pub.put(event.to_string()).wait();
+                    }
+                })
+                .wait()
+                .map_err(|e| anyhow::anyhow!("declaring {}: {e}", keys.teleop()))?
+        };
+
+        Ok(Self {
+            arm,
+            stop,
+            publisher: Some(publisher),
+            _queryable: queryable,
+            _heartbeat: heartbeat,
+            _teleop: teleop,
+        })
+    }
+
+    /// The arm this node serves.
+    pub fn arm(&self) -> &Arc<LocalArm> {
+        &self.arm
+    }
+
+    /// Stops publishing, brings the arm to a controlled stop, switches it off and closes the
+    /// log; returns the loop's summary (log records written and dropped, timing).
+    pub fn shutdown(mut self) -> anyhow::Result<Option<ServoRunSummary>> {
+        self.stop.store(true, Ordering::Release);
+        if let Some(p) = self.publisher.take() {
+            let _ = p.join();
+        }
+        Ok(self.arm.shutdown()?)
+    }
+}
+
+impl Drop for ControlNode {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Release);
+        if let Some(p) = self.publisher.take() {
+            let _ = p.join();
+        }
+    }
+}

@@ -1,0 +1,31 @@
+//! # puma-net: the network of PCs, over Eclipse Zenoh
+//!
+//! The seed paper's "network of PCs (control, trajectory planning, task planning, sensors)"
+//! as Zenoh nodes that can run in one process or on separate machines:
+//!
+//! * the **control node** ([`ControlNode`]): the servo loop, its safety supervisor and the arm;
+//!   publishes `puma/<arm>/state` and `puma/<arm>/events`, answers `puma/<arm>/control`
+//!   (the nodes' low-level requests), follows `puma/<arm>/teleop`, and watches
+//!   `puma/<arm>/heartbeat` of the node commanding it;
+//! * the **planning node** ([`PlannerNode`]): answers `puma/<arm>/task/plan`;
+//! * the **task node** ([`TaskNode`]): answers `puma/<arm>/task/<name>` for the other primitive
+//!   tasks, executing them through a link to the control node ([`RemoteArm`] across the
+//!   network, or the servo thread itself when in the same process).
+//!
+//! Messages are JSON with a `"version"` field ([`puma_tasks::wire::API_VERSION`]); the README
+//! documents every field. Who may command is decided by Zenoh's own user/password
+//! authentication and access-control lists (see `config/zenoh-acl.json5`), not by the nodes.
+
+#![deny(missing_docs)]
+
+mod control;
+mod keys;
+mod remote;
+mod session;
+mod task;
+
+pub use control::{ControlNode, TeleopCommand, MAX_TELEOP_ANGULAR_RAD_S, MAX_TELEOP_LINEAR_M_S};
+pub use keys::Keys;
+pub use remote::RemoteArm;
+pub use session::{close_session, open_session, NetOptions, DEFAULT_ENDPOINT};
+pub use task::{PlannerNode, TaskNode};

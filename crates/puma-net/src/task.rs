@@ -1,0 +1,265 @@
+//! The task node and the planning node.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+
+use puma_model::{JointVector, Model};
+use puma_tasks::executor::TaskOutcome;
+use puma_tasks::planning::plan_knots;
+use puma_tasks::requests::{parse_task, Task, TaskRequest};
+use puma_tasks::wire::{ArmState, API_VERSION};
+use puma_tasks::{TaskError, TaskExecutor};
+use zenoh::sample::SampleKind;
+use zenoh::Wait;
+
+use crate::keys::Keys;
+
+fn reply(query: &zenoh::query::Query, text: String) {
+    let key = query.key_expr().clone();
+    if let Err(e) = query.reply(key, text).wait() {
+        eprintln!("task node: reply failed: {e}");
+    }
+}
+
+fn task_name(query: &zenoh::query::Query) -> String {
+    query
+        .key_expr()
+        .as_str()
+        .rsplit('/')
+        .next()
+        .unwrap_or_default()
+        .to_string()
+}
+
+fn payload(query: &zenoh::query::Query) -> Vec<u8> {
+    query
+        .payload()
+        .map(|p| p.to_bytes().into_owned())
+        .unwrap_or_default()
+}
+
+fn failure(name: &str, e: TaskError) -> String {
+    let mut o = serde_json::json!({
+        "version": API_VERSION, "task_id": null, "task": name, "ok": false, "error": e,
+    });
+    o["evaluation"] = serde_json::Value::Null;
+    o.to_string()
+}
+
+fn outcome_text(o: &TaskOutcome) -> String {
+    serde_json::to_string(o).unwrap_or_else(|e| failure(&o.task, TaskError::link(e.to_string())))
+}
+
+/// Serves the primitive tasks on `puma/<arm>/task/<name>`.
+pub struct TaskNode {
+    _queryable: zenoh::query::Queryable<()>,
+    _clients: zenoh::pubsub::Subscriber<()>,
+    executor: Arc<TaskExecutor>,
+}
+
+impl TaskNode {
+    /// Serves `executor`'s tasks; `serve_plan` also answers `task/plan` (leave it to a
+    /// [`PlannerNode`] otherwise).
+    pub fn start(
+        session: &zenoh::Session,
+        keys: &Keys,
+        executor: TaskExecutor,
+        serve_plan: bool,
+    ) -> anyhow::Result<Self> {
+        let executor = Arc::new(executor);
+        let events = Arc::new(
+            session
+                .declare_publisher(keys.events())
+                .wait()
+                .map_err(|e| anyhow::anyhow!("declaring {}: {e}", keys.events()))?,
+        );
+        // Tasks of clients that asked to be watched, by client id.
+        let by_client: Arc<Mutex<HashMap<String, Vec<u64>>>> = Arc::default();
+        let queryable = {
+            let executor = executor.clone();
+            let by_client = by_client.clone();
+            session
+                .declare_queryable(keys.task("*"))
+                .callback(move |query| {
+                    let name = task_name(&query);
+                    if name == "plan" && !serve_plan {
+                        return;
+                    }
+                    let request = match parse_task(&name, &payload(&query)) {
+                        Ok(r) => r,
+                        Err(e) => return reply(&query, failure(&name, e)),
+                    };
+                    submit(&executor, &by_client, &events, request, query);
+                })
+                .wait()
+                .map_err(|e| anyhow::anyhow!("declaring {}: {e}", keys.task("*")))?
+        };
+        let clients = {
+            let executor = executor.clone();
+            let by_client = by_client.clone();
+            session
+                .liveliness()
+                .declare_subscriber(keys.client("*"))
+                .callback(move |sample| {
+                    if sample.kind() != SampleKind::Delete {
+                        return;
+                    }
+                    let id = sample
+                        .key_expr()
+                        .as_str()
+                        .rsplit('/')
+                        .next()
+                        .unwrap_or_default();
+                    let tasks = by_client
+                        .lock()
+                        .unwrap_or_else(|e| e.into_inner())
+                        .remove(id);
+                    for task_id in tasks.unwrap_or_default() {
+                        executor.submit(
+                            TaskRequest {
+                                task: Task::Cancel {
+                                    task_id: Some(task_id),
+                                },
+                                mode: Default::default(),
+                                wait: true,
+                                client_id: None,
+                            },
+                            Box::new(|_| {}),
+                        );
+                    }
+                })
+                .wait()
+                .map_err(|e| anyhow::anyhow!("declaring liveliness {}: {e}", keys.client("*")))?
+        };
+        Ok(Self {
+            _queryable: queryable,
+            _clients: clients,
+            executor,
+        })
+    }
+
+    /// The executor (for in-process use).
+    pub fn executor(&self) -> &Arc<TaskExecutor> {
+        &self.executor
+    }
+}
+
+fn submit(
+    executor: &TaskExecutor,
+    by_client: &Arc<Mutex<HashMap<String, Vec<u64>>>>,
+    events: &Arc<zenoh::pubsub::Publisher<'static>>,
+    request: TaskRequest,
+    query: zenoh::query::Query,
+) {
+    let client = request.client_id.clone();
+    let wait = request.wait;
+    let name = request.task.name();
+    let forget = {
+        let by_client = by_client.clone();
+        let client = client.clone();
+        move |task_id: u64| {
+            if let Some(c) = &client {
+                let mut map = by_client.lock().unwrap_or_else(|e| e.into_inner());
+                if let Some(v) = map.get_mut(c) {
+                    v.retain(|t| *t != task_id);
+                }
+            }
+        }
+    };
+    let id = if wait {
+        executor.submit(
+            request,
+            Box::new(move |o| {
+                forget(o.task_id);
+                reply(&query, outcome_text(&o));
+            }),
+        )
+    } else {
+        let events = events.clone();
+        let id = executor.submit(
+            request,
+            Box::new(move |o| {
+                forget(o.task_id);
+                let e = serde_json::json!({
+                    "version": API_VERSION, "event": "task-finished", "outcome": o,
+                });
+                let _ = events.put(e.to_string()).wait();
+            }),
+        );
+        reply(
+            &query,
+            serde_json::json!({
+                "version": API_VERSION, "task_id": id, "task": name, "ok": true, "queued": true,
+            })
+            .to_string(),
+        );
+        id
+    };
+    if let Some(c) = client {
+        by_client
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .entry(c)
+            .or_default()
+            .push(id);
+    }
+}
+
+/// Serves `puma/<arm>/task/plan`: plans from the arm's current pose (its latest state).
+pub struct PlannerNode {
+    _queryable: zenoh::query::Queryable<()>,
+    _state: zenoh::pubsub::Subscriber<()>,
+}
+
+impl PlannerNode {
+    /// Starts answering plan requests with `model`.
+    pub fn start(session: &zenoh::Session, keys: &Keys, model: Model) -> anyhow::Result<Self> {
+        let here: Arc<Mutex<Option<JointVector>>> = Arc::default();
+        let state = {
+            let here = here.clone();
+            session
+                .declare_subscriber(keys.state())
+                .callback(move |sample| {
+                    if let Ok(s) = serde_json::from_slice::<ArmState>(&sample.payload().to_bytes())
+                    {
+                        *here.lock().unwrap_or_else(|e| e.into_inner()) =
+                            Some(JointVector::from(s.q_des_rad));
+                    }
+                })
+                .wait()
+                .map_err(|e| anyhow::anyhow!("subscribing to {}: {e}", keys.state()))?
+        };
+        let queryable = session
+            .declare_queryable(keys.task("plan"))
+            .callback(move |query| {
+                let text = match parse_task("plan", &payload(&query)) {
+                    Ok(TaskRequest {
+                        task: Task::Plan { knots },
+                        ..
+                    }) => {
+                        let start = here
+                            .lock()
+                            .unwrap_or_else(|e| e.into_inner())
+                            .unwrap_or_else(puma_model::poses::ready);
+                        match plan_knots(&model, &knots, start) {
+                            Ok(plan) => serde_json::json!({
+                                "version": API_VERSION, "task_id": null, "task": "plan",
+                                "ok": true, "error": null, "plan": plan,
+                            })
+                            .to_string(),
+                            Err(e) => failure("plan", e),
+                        }
+                    }
+                    Ok(_) => failure("plan", TaskError::invalid("task", "expected a plan")),
+                    Err(e) => failure("plan", e),
+                };
+                reply(&query, text);
+            })
+            .wait()
+            .map_err(|e| anyhow::anyhow!("declaring {}: {e}", keys.task("plan")))?;
+        Ok(Self {
+            _queryable: queryable,
+            _state: state,
+        })
+    }
+}
