@@ -103,8 +103,8 @@ fn events_between(before: &Status, now: &Status) -> Vec<serde_json::Value> {
             "motion_id": now.motion.motion_id,
         }));
     }
-    if before.motion.active && !now.motion.active
-        || now.motion.motion_id != before.motion.motion_id && before.motion.active
+    if before.motion.active
+        && (!now.motion.active || now.motion.motion_id != before.motion.motion_id)
     {
         out.push(serde_json::json!({
             "version": API_VERSION, "t_s": now.t_s, "event": "motion-ended",
@@ -169,7 +169,7 @@ impl ControlNode {
                         for e in events_between(&last, &now) {
                             let _ = events_pub.put(e.to_string()).wait();
                         }
-                        if n % every == 0 {
+                        if n.is_multiple_of(every) {
                             let state = ArmState::from_status(&now);
                             if let Ok(text) = serde_json::to_string(&state) {
                                 let _ = state_pub.put(text).wait();

@@ -29,3 +29,5 @@ pub use keys::Keys;
 pub use remote::RemoteArm;
 pub use session::{close_session, open_session, NetOptions, DEFAULT_ENDPOINT};
 pub use task::{PlannerNode, TaskNode};
+/// The Zenoh crate the nodes use, for programs and tests that talk to them in Rust.
+pub use zenoh;

@@ -34,6 +34,24 @@ pub fn open_session(options: &NetOptions) -> anyhow::Result<zenoh::Session> {
     if options.config_file.is_none() {
         set(&mut config, "mode", "\"peer\"".into())?;
     }
+    // A relative user dictionary is taken from the configuration file's directory, so that a
+    // configuration works from any working directory.
+    if let Some(path) = &options.config_file {
+        if let Ok(text) = config.get_json("transport/auth/usrpwd/dictionary_file") {
+            if let Ok(Some(file)) = serde_json::from_str::<Option<String>>(&text) {
+                let file = PathBuf::from(file);
+                if file.is_relative() {
+                    let dir = path.parent().unwrap_or_else(|| std::path::Path::new("."));
+                    let resolved = dir.join(file);
+                    set(
+                        &mut config,
+                        "transport/auth/usrpwd/dictionary_file",
+                        serde_json::to_string(&resolved.to_string_lossy())?,
+                    )?;
+                }
+            }
+        }
+    }
     set(&mut config, "scouting/multicast/enabled", "false".into())?;
     if !options.listen.is_empty() {
         set(

@@ -84,7 +84,7 @@ pub type Reply = Box<dyn FnOnce(TaskOutcome) + Send>;
 enum Message {
     Submit {
         id: u64,
-        request: TaskRequest,
+        request: Box<TaskRequest>,
         reply: Reply,
     },
     Shutdown,
@@ -100,12 +100,85 @@ pub struct TaskExecutor {
     tx: mpsc::Sender<Message>,
     next_id: AtomicU64,
     join: Option<JoinHandle<()>>,
+    model: Model,
+}
+
+/// What can be checked of a task before it is queued, whatever the arm's state then: joint
+/// goals within the limits, Cartesian goals reachable, paths within every limit. A task that
+/// fails here is answered at once and never queued.
+pub fn precheck(model: &Model, task: &Task) -> Result<(), TaskError> {
+    match task {
+        Task::Move {
+            target: MoveTarget::Joint { joint_rad },
+            ..
+        } => joint_goal_within_limits(model, &JointVector::from(*joint_rad)),
+        Task::Move {
+            target: target @ MoveTarget::Cartesian { .. },
+            ..
+        } => cartesian_goal(model, target, &puma_model::poses::ready()).map(|_| ()),
+        Task::Follow { path, .. } => {
+            let p = path.to_path()?;
+            validate_path(model, &p, &knot_times(path, &p)).map(|_| ())
+        }
+        _ => Ok(()),
+    }
+}
+
+fn joint_goal_within_limits(model: &Model, goal: &JointVector) -> Result<(), TaskError> {
+    let (lo, hi) = (model.lower_limits(), model.upper_limits());
+    for j in 0..N_JOINTS {
+        if goal[j] < lo[j] || goal[j] > hi[j] {
+            return Err(TaskError::infeasible(format!(
+                "joint {} goal {:.4} rad is outside its limits [{:.4}, {:.4}] rad",
+                j + 1,
+                goal[j],
+                lo[j],
+                hi[j]
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The joint goal of a Cartesian target: the in-limit inverse-kinematics solution nearest
+/// `reference`.
+fn cartesian_goal(
+    model: &Model,
+    target: &MoveTarget,
+    reference: &JointVector,
+) -> Result<JointVector, TaskError> {
+    match target {
+        MoveTarget::Joint { joint_rad } => Ok(JointVector::from(*joint_rad)),
+        MoveTarget::Cartesian {
+            position_m,
+            oat_deg,
+            frame,
+        } => {
+            let frame = match frame.as_deref() {
+                Some("table2") => TaskFrame::table2(model),
+                _ => TaskFrame::base(),
+            };
+            let pose = frame.pose(*position_m, *oat_deg);
+            model
+                .ik_nearest(&pose, reference)
+                .map(|s| s.q)
+                .map_err(|e| TaskError::infeasible(format!("the pose cannot be reached: {e}")))
+        }
+    }
+}
+
+fn knot_times(spec: &PathSpec, path: &dyn Trajectory) -> Vec<f64> {
+    match spec {
+        PathSpec::Polynomial { times_s, .. } => times_s.clone(),
+        PathSpec::Hermite { .. } => vec![0.0, path.duration_s()],
+    }
 }
 
 impl TaskExecutor {
     /// Starts the executor over `link`; `model` is used for planning and evaluations.
     pub fn spawn(link: Box<dyn ArmLink>, model: Model) -> std::io::Result<Self> {
         let (tx, rx) = mpsc::channel();
+        let checks_model = model.clone();
         let join = std::thread::Builder::new()
             .name("puma-tasks".into())
             .spawn(move || {
@@ -124,6 +197,7 @@ impl TaskExecutor {
             tx,
             next_id: AtomicU64::new(1),
             join: Some(join),
+            model: checks_model,
         })
     }
 
@@ -132,9 +206,15 @@ impl TaskExecutor {
     pub fn submit(&self, request: TaskRequest, reply: Reply) -> u64 {
         let id = self.next_id.fetch_add(1, Ordering::Relaxed);
         let name = request.task.name();
-        if let Err(mpsc::SendError(Message::Submit { reply, .. })) =
-            self.tx.send(Message::Submit { id, request, reply })
-        {
+        if let Err(e) = precheck(&self.model, &request.task) {
+            reply(TaskOutcome::failed(id, name, e));
+            return id;
+        }
+        if let Err(mpsc::SendError(Message::Submit { reply, .. })) = self.tx.send(Message::Submit {
+            id,
+            request: Box::new(request),
+            reply,
+        }) {
             reply(TaskOutcome::failed(
                 id,
                 name,
@@ -360,25 +440,8 @@ impl Worker {
     }
 
     fn goal_of(&mut self, target: &MoveTarget) -> Result<JointVector, TaskError> {
-        match target {
-            MoveTarget::Joint { joint_rad } => Ok(JointVector::from(*joint_rad)),
-            MoveTarget::Cartesian {
-                position_m,
-                oat_deg,
-                frame,
-            } => {
-                let frame = match frame.as_deref() {
-                    Some("table2") => TaskFrame::table2(&self.model),
-                    _ => TaskFrame::base(),
-                };
-                let pose = frame.pose(*position_m, *oat_deg);
-                let here = JointVector::from(self.link.state()?.q_des_rad);
-                self.model
-                    .ik_nearest(&pose, &here)
-                    .map(|s| s.q)
-                    .map_err(|e| TaskError::infeasible(format!("the pose cannot be reached: {e}")))
-            }
-        }
+        let here = JointVector::from(self.link.state()?.q_des_rad);
+        cartesian_goal(&self.model, target, &here)
     }
 
     /// A rest-to-rest quintic from the current setpoint to `goal` as a one-segment polynomial.
@@ -388,18 +451,7 @@ impl Worker {
         duration_s: Option<f64>,
         speed_fraction: f64,
     ) -> Result<PathSpec, TaskError> {
-        let (lo, hi) = (self.model.lower_limits(), self.model.upper_limits());
-        for j in 0..N_JOINTS {
-            if goal[j] < lo[j] || goal[j] > hi[j] {
-                return Err(TaskError::infeasible(format!(
-                    "joint {} goal {:.4} rad is outside its limits [{:.4}, {:.4}] rad",
-                    j + 1,
-                    goal[j],
-                    lo[j],
-                    hi[j]
-                )));
-            }
-        }
+        joint_goal_within_limits(&self.model, &goal)?;
         let start = JointVector::from(self.link.state()?.q_des_rad);
         let limits = plan_limits(&self.model);
         let shortest = JointMove::within_limits(
@@ -462,11 +514,7 @@ impl Worker {
         approach: bool,
     ) -> Result<TaskOutcome, TaskError> {
         let path = spec.to_path()?;
-        let knot_times = match spec {
-            PathSpec::Polynomial { times_s, .. } => times_s.clone(),
-            PathSpec::Hermite { .. } => vec![0.0, path.duration_s()],
-        };
-        validate_path(&self.model, &path, &knot_times)?;
+        validate_path(&self.model, &path, &knot_times(spec, &path))?;
         let start = path.sample(0.0).q;
         let goal = path.sample(path.duration_s()).q;
         let here = JointVector::from(self.link.state()?.q_des_rad);

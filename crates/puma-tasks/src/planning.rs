@@ -4,7 +4,7 @@ use puma_model::{JointVector, Model, N_JOINTS};
 use puma_traj::knots::KnotFile;
 use puma_traj::plan::PlanOptions;
 use puma_traj::validate::{validate_trajectory, Limits, Peaks, ValidationError};
-use puma_traj::{plan_path, PlannedPath, Trajectory};
+use puma_traj::{plan_path, Trajectory};
 use serde::{Deserialize, Serialize};
 
 use crate::error::TaskError;
@@ -144,9 +144,4 @@ pub fn plan_knots(
         margins: margins(model, &peaks, &limits),
         path: PathSpec::from_planned(&path),
     })
-}
-
-/// Whether a planned path is a straight-line plan (for reports).
-pub fn is_line(path: &PlannedPath) -> bool {
-    matches!(path, PlannedPath::Line(_))
 }

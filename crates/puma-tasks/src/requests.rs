@@ -1,7 +1,7 @@
 //! The primitive tasks as requests: parsed from JSON with a precise error for every fault of
 //! the input (wrong type, unknown field, NaN, out of range), before anything moves.
 
-use puma_model::{JointVector, N_JOINTS};
+use puma_model::N_JOINTS;
 use puma_traj::knots::KnotFile;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
@@ -379,9 +379,4 @@ pub fn parse_task(name: &str, payload: &[u8]) -> Result<TaskRequest, TaskError> 
         wait,
         client_id,
     })
-}
-
-/// A joint vector from an array (rad).
-pub fn joints(a: [f64; N_JOINTS]) -> JointVector {
-    JointVector::from(a)
 }

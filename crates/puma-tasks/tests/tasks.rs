@@ -2,6 +2,8 @@
 //! link: calibrate, home, plan and follow Table 2 with both paper controllers, moves, cancel
 //! and pre-emption, and the refusals.
 
+#![allow(clippy::needless_range_loop)]
+
 use puma_control::AnyController;
 use puma_hw::IoConfig;
 use puma_model::{JointVector, Model};
