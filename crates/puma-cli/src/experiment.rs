@@ -12,7 +12,6 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 use puma_control::AnyController;
-use puma_hw::IoConfig;
 use puma_model::{JointVector, Model};
 use puma_servo::{Command, LogFiles, ServoConfig, ServoState};
 use puma_sim::{SimOptions, SimulatedArm};
@@ -359,57 +358,25 @@ pub fn default_out() -> PathBuf {
     Path::new("out").join("experiment")
 }
 
-/// Checks a planned path sample by sample against the supervisor's limits: joint limits,
-/// speed and acceleration (a straight line near a singularity can ask for any speed).
+/// Validates a sampled (straight-line) path densely: joint limits, speed, acceleration and the
+/// model's torque at every millisecond.
 fn check_sampled(
     model: &Model,
     path: &PlannedPath,
     limits: &puma_traj::validate::Limits,
 ) -> anyhow::Result<()> {
-    let duration = path.duration_s();
-    let n = (duration / limits.sample_period_s).ceil() as usize;
-    for k in 0..=n {
-        let t = (k as f64 * limits.sample_period_s).min(duration);
-        let s = path.sample(t);
-        for j in 0..6 {
-            let (lo, hi) = (model.lower_limits()[j], model.upper_limits()[j]);
-            if !(lo..=hi).contains(&s.q[j]) {
-                bail!(
-                    "t = {t:.3} s: joint {} = {:.4} rad outside its limits [{lo:.4}, {hi:.4}] rad",
-                    j + 1,
-                    s.q[j]
-                );
-            }
-            if s.qd[j].is_nan() || s.qd[j].abs() > limits.max_velocity_rad_s[j] {
-                bail!(
-                    "t = {t:.3} s: joint {} speed {:.3} rad/s beyond its limit {:.3} rad/s",
-                    j + 1,
-                    s.qd[j],
-                    limits.max_velocity_rad_s[j]
-                );
-            }
-            if s.qdd[j].is_nan() || s.qdd[j].abs() > limits.max_acceleration_rad_s2[j] {
-                bail!("t = {t:.3} s: joint {} acceleration {:.3} rad/s^2 beyond its limit {:.3} rad/s^2", j + 1, s.qdd[j], limits.max_acceleration_rad_s2[j]);
-            }
-        }
-    }
-    Ok(())
+    let knot_times: Vec<f64> = match path {
+        PlannedPath::Line(t) => t.knot_times_s().to_vec(),
+        PlannedPath::Knots(t) => t.knot_times_s().to_vec(),
+    };
+    puma_traj::validate::validate_trajectory(model, path, &knot_times, limits)
+        .map(|_| ())
+        .map_err(|e| anyhow::anyhow!("{e}"))
 }
 
 /// The limits a plan must respect: the servo loop supervisor's.
 fn plan_limits(model: &Model) -> puma_traj::validate::Limits {
-    let io = puma_hw::Conversion::new(&IoConfig::puma560());
-    let supervisor = puma_servo::SafetyLimits::puma560(
-        (*model.lower_limits()).into(),
-        (*model.upper_limits()).into(),
-        io.max_velocity_rad_s,
-        io.max_joint_torque_nm,
-    );
-    puma_traj::validate::Limits::new(
-        JointVector::from(supervisor.max_velocity_rad_s),
-        JointVector::from(supervisor.max_acceleration_rad_s2),
-        JointVector::from(supervisor.max_torque_nm),
-    )
+    puma_tasks::planning::plan_limits(model)
 }
 
 /// `puma plan`: plans and validates a knot file, prints the knots in joint space and the peaks
@@ -488,7 +455,7 @@ pub fn plan_only(model: &Model, file: &Path, out: &Path, json: bool) -> anyhow::
                 peaks_json(peaks)
             ),
             Ok(None) => {
-                println!("straight lines reachable within the joint, speed and acceleration limits at every sample")
+                println!("straight lines within the joint, speed, acceleration and torque limits at every millisecond")
             }
             Err(e) => println!("invalid: {e}"),
         }

@@ -1,5 +1,5 @@
 //! The tick never touches the heap: a counting allocator (counting only on this thread)
-//! watches a thousand ticks of holding and moving, with logging on.
+//! watches ticks of holding, moving and teleoperation streaming, with logging on.
 
 mod common;
 
@@ -46,5 +46,23 @@ fn ticks_do_not_allocate_or_free() {
     // Finish the move: the loop retires the trajectory to the handle, which frees it here.
     s.run_for(1.0);
     h.collect_garbage();
+    assert_eq!(s.state(), ServoState::Holding);
+
+    // Teleoperation: the inverse Jacobian (a fixed-size SVD), the limit shaping and the
+    // dead-man, tick by tick; the status snapshot a publisher copies out each tick.
+    h.stream([0.02, 0.0, 0.0, 0.0, 0.0, 0.0]);
+    h.send(Command::StartStream).ok().unwrap();
+    s.run_ticks(1);
+    assert_eq!(s.state(), ServoState::Streaming);
+    let streaming = heap_operations_during(|| {
+        for _ in 0..50 {
+            s.run_ticks(10);
+            std::hint::black_box(s.status());
+        }
+    });
+    assert_eq!(
+        streaming, 0,
+        "streaming ticks touched the heap {streaming} times"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
