@@ -154,10 +154,7 @@ fn run_controller(
     let dir = options.out.join(name);
     let config = ServoConfig {
         rate_hz: options.rate_hz,
-        log: LogFiles {
-            mcap: Some(dir.join("run.mcap")),
-            csv: Some(dir.join("run.csv")),
-        },
+        log: LogFiles::in_dir(&dir),
         ..ServoConfig::default()
     };
     let mut servo = crate::servo_cmd::calibrated_loop(model, arm, controller, config, |_| {})

@@ -129,10 +129,7 @@ fn start_arm(model: &Model, args: &ControlArgs) -> anyhow::Result<Arc<LocalArm>>
             Some(dir) => {
                 std::fs::create_dir_all(dir)
                     .with_context(|| format!("creating {}", dir.display()))?;
-                LogFiles {
-                    mcap: Some(dir.join("run.mcap")),
-                    csv: Some(dir.join("run.csv")),
-                }
+                LogFiles::in_dir(dir)
             }
             None => LogFiles::default(),
         },

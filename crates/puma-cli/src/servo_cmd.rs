@@ -69,10 +69,7 @@ fn start(model: &Model, args: &ArmArgs) -> anyhow::Result<ServoLoop<SimulatedArm
         rate_hz: args.rate,
         realtime: args.realtime,
         log: match &args.log {
-            Some(dir) => LogFiles {
-                mcap: Some(dir.join("run.mcap")),
-                csv: Some(dir.join("run.csv")),
-            },
+            Some(dir) => LogFiles::in_dir(dir),
             None => LogFiles::default(),
         },
         ..ServoConfig::default()

@@ -113,6 +113,16 @@ pub struct LogFiles {
     pub csv: Option<PathBuf>,
 }
 
+impl LogFiles {
+    /// Both files in `dir`: `run.mcap` and `run.csv`.
+    pub fn in_dir(dir: &Path) -> Self {
+        Self {
+            mcap: Some(dir.join("run.mcap")),
+            csv: Some(dir.join("run.csv")),
+        }
+    }
+}
+
 const SCHEMA: &str = r#"{"type":"object","title":"puma servo tick","properties":{
 "tick":{"type":"integer"},"t_s":{"type":"number"},"state":{"type":"string"},
 "controller":{"type":"string"},"q_des":{"type":"array","items":{"type":"number"}},

@@ -119,21 +119,7 @@ impl LocalArm {
     }
 }
 
-impl ArmLink for LocalArm {
-    fn state(&mut self) -> Result<ArmState, TaskError> {
-        Ok(LocalArm::state(self))
-    }
-
-    fn request(&mut self, request: &ControlRequest) -> Result<ControlAck, TaskError> {
-        LocalArm::request(self, request)
-    }
-
-    fn beat(&mut self) {
-        self.heartbeat.beat();
-    }
-}
-
-/// A [`LocalArm`] shared with others (e.g. a network node serving it too).
+/// The link to a [`LocalArm`], which others (e.g. a network node serving it too) may share.
 impl ArmLink for Arc<LocalArm> {
     fn state(&mut self) -> Result<ArmState, TaskError> {
         Ok(LocalArm::state(self))

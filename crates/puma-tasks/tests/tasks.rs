@@ -27,7 +27,7 @@ fn executor(pacing: Pacing) -> TaskExecutor {
     .unwrap();
     let (thread, handle, status) = ServoThread::spawn(servo, ThreadOptions::default()).unwrap();
     TaskExecutor::spawn(
-        Box::new(LocalArm::new(thread, handle, status)),
+        Box::new(std::sync::Arc::new(LocalArm::new(thread, handle, status))),
         Model::puma560(),
     )
     .unwrap()

@@ -209,6 +209,125 @@ fn check_limits(limits: &Limits) -> Result<(), ValidationError> {
     Ok(())
 }
 
+/// Per (quantity, joint), the worst violation seen so far and by how much.
+type Worst = [[Option<(f64, Violation)>; N_JOINTS]; 4];
+
+/// The check of one sample after another: peaks, and the worst violation per quantity and
+/// joint since the last [`SampleChecker::take_worst`].
+struct SampleChecker<'a> {
+    model: &'a Model,
+    limits: &'a Limits,
+    peaks: Peaks,
+    worst: Worst,
+}
+
+impl<'a> SampleChecker<'a> {
+    fn new(model: &'a Model, limits: &'a Limits) -> Self {
+        Self {
+            model,
+            limits,
+            peaks: Peaks {
+                min_q: [f64::INFINITY; N_JOINTS],
+                max_q: [f64::NEG_INFINITY; N_JOINTS],
+                ..Peaks::default()
+            },
+            worst: [[None; N_JOINTS]; 4],
+        }
+    }
+
+    fn check(
+        &mut self,
+        t: f64,
+        q: &JointVector,
+        qd: &JointVector,
+        qdd: &JointVector,
+        segment: usize,
+        at_knot: Option<usize>,
+    ) {
+        let torque = self.model.rnea(q, qd, qdd);
+        let (lower, upper) = (self.model.lower_limits(), self.model.upper_limits());
+        let peaks = &mut self.peaks;
+        peaks.samples += 1;
+        for j in 0..N_JOINTS {
+            peaks.min_q[j] = peaks.min_q[j].min(q[j]);
+            peaks.max_q[j] = peaks.max_q[j].max(q[j]);
+            for (peak, v) in [
+                (&mut peaks.velocity[j], qd[j]),
+                (&mut peaks.acceleration[j], qdd[j]),
+                (&mut peaks.torque[j], torque[j]),
+            ] {
+                if v.abs() > peak.value || v.is_nan() {
+                    *peak = Peak {
+                        value: v.abs(),
+                        signed: v,
+                        t_s: t,
+                    };
+                }
+            }
+            let worst = &mut self.worst;
+            let mut consider =
+                |qi: usize, quantity: Quantity, value: f64, limit: f64, excess: f64| {
+                    // NaN is the worst excess of all.
+                    let excess = if excess.is_nan() {
+                        f64::INFINITY
+                    } else {
+                        excess
+                    };
+                    if excess > 0.0 && worst[qi][j].is_none_or(|(e, _)| excess > e) {
+                        worst[qi][j] = Some((
+                            excess,
+                            Violation {
+                                quantity,
+                                segment,
+                                at_knot,
+                                joint: j + 1,
+                                t_s: t,
+                                value,
+                                limit,
+                            },
+                        ));
+                    }
+                };
+            if q[j].is_nan() || q[j] < lower[j] {
+                consider(0, Quantity::Position, q[j], lower[j], lower[j] - q[j]);
+            } else if q[j] > upper[j] {
+                consider(0, Quantity::Position, q[j], upper[j], q[j] - upper[j]);
+            }
+            let l = self.limits;
+            for (qi, quantity, v, lim) in [
+                (1, Quantity::Velocity, qd[j], l.max_velocity_rad_s[j]),
+                (
+                    2,
+                    Quantity::Acceleration,
+                    qdd[j],
+                    l.max_acceleration_rad_s2[j],
+                ),
+                (3, Quantity::Torque, torque[j], l.max_torque_nm[j]),
+            ] {
+                consider(qi, quantity, v, lim.copysign(v), v.abs() - lim);
+            }
+        }
+    }
+
+    /// The worst violations since the last call.
+    fn take_worst(&mut self) -> Vec<Violation> {
+        let worst = std::mem::replace(&mut self.worst, [[None; N_JOINTS]; 4]);
+        worst.iter().flatten().flatten().map(|(_, v)| *v).collect()
+    }
+
+    fn finish(self, mut violations: Vec<Violation>) -> Result<Peaks, ValidationError> {
+        if violations.is_empty() {
+            Ok(self.peaks)
+        } else {
+            violations.sort_by(|a, b| a.t_s.total_cmp(&b.t_s).then(a.joint.cmp(&b.joint)));
+            Err(ValidationError::Exceeded {
+                violations,
+                peaks: Box::new(self.peaks),
+            })
+        }
+    }
+}
+
 /// Samples every segment of `trajectory` and checks it against the model's joint limits and
 /// `limits`. Returns the peaks when everything is within the limits.
 pub fn validate(
@@ -218,24 +337,16 @@ pub fn validate(
 ) -> Result<Peaks, ValidationError> {
     check_limits(limits)?;
     let times = trajectory.knot_times_s();
-    let mut peaks = Peaks {
-        min_q: [f64::INFINITY; N_JOINTS],
-        max_q: [f64::NEG_INFINITY; N_JOINTS],
-        ..Peaks::default()
-    };
+    let mut checker = SampleChecker::new(model, limits);
     let mut violations: Vec<Violation> = Vec::new();
-    let (lower, upper) = (model.lower_limits(), model.upper_limits());
     for s in 0..trajectory.segment_count() {
         let Some(c) = trajectory.segment_coefficients(s) else {
             continue;
         };
         let h = times[s + 1] - times[s];
         let n = ((h / limits.sample_period_s).ceil() as usize).max(1);
-        // Worst per (quantity, joint) in this segment: (excess, violation).
-        let mut worst: [[Option<(f64, Violation)>; N_JOINTS]; 4] = [[None; N_JOINTS]; 4];
         for i in 0..=n {
             let tau = h * i as f64 / n as f64;
-            let t = times[s] + tau;
             let at_knot = if i == 0 {
                 Some(s)
             } else if i == n {
@@ -257,71 +368,12 @@ pub fn validate(
                         * (2.0 * k[2] + tau * (3.0 * k[3] + tau * (4.0 * k[4] + tau * 5.0 * k[5])));
                 qdd[j] = 2.0 * k[2] + tau * (6.0 * k[3] + tau * (12.0 * k[4] + tau * 20.0 * k[5]));
             }
-            let torque = model.rnea(&q, &qd, &qdd);
-            peaks.samples += 1;
-            for j in 0..N_JOINTS {
-                peaks.min_q[j] = peaks.min_q[j].min(q[j]);
-                peaks.max_q[j] = peaks.max_q[j].max(q[j]);
-                for (peak, v) in [
-                    (&mut peaks.velocity[j], qd[j]),
-                    (&mut peaks.acceleration[j], qdd[j]),
-                    (&mut peaks.torque[j], torque[j]),
-                ] {
-                    if v.abs() > peak.value {
-                        *peak = Peak {
-                            value: v.abs(),
-                            signed: v,
-                            t_s: t,
-                        };
-                    }
-                }
-                let mut consider =
-                    |qi: usize, quantity: Quantity, value: f64, limit: f64, excess: f64| {
-                        if excess > 0.0 && worst[qi][j].is_none_or(|(e, _)| excess > e) {
-                            worst[qi][j] = Some((
-                                excess,
-                                Violation {
-                                    quantity,
-                                    segment: s,
-                                    at_knot,
-                                    joint: j + 1,
-                                    t_s: t,
-                                    value,
-                                    limit,
-                                },
-                            ));
-                        }
-                    };
-                if q[j] < lower[j] {
-                    consider(0, Quantity::Position, q[j], lower[j], lower[j] - q[j]);
-                } else if q[j] > upper[j] {
-                    consider(0, Quantity::Position, q[j], upper[j], q[j] - upper[j]);
-                }
-                for (qi, quantity, v, lim) in [
-                    (1, Quantity::Velocity, qd[j], limits.max_velocity_rad_s[j]),
-                    (
-                        2,
-                        Quantity::Acceleration,
-                        qdd[j],
-                        limits.max_acceleration_rad_s2[j],
-                    ),
-                    (3, Quantity::Torque, torque[j], limits.max_torque_nm[j]),
-                ] {
-                    consider(qi, quantity, v, lim.copysign(v), v.abs() - lim);
-                }
-            }
+            checker.check(times[s] + tau, &q, &qd, &qdd, s, at_knot);
         }
-        violations.extend(worst.iter().flatten().flatten().map(|(_, v)| *v));
+        // Worst per (quantity, joint) in this segment.
+        violations.extend(checker.take_worst());
     }
-    if violations.is_empty() {
-        Ok(peaks)
-    } else {
-        violations.sort_by(|a, b| a.t_s.total_cmp(&b.t_s).then(a.joint.cmp(&b.joint)));
-        Err(ValidationError::Exceeded {
-            violations,
-            peaks: Box::new(peaks),
-        })
-    }
+    checker.finish(violations)
 }
 
 /// Validates any trajectory by sampling it every `limits.sample_period_s` (and at its end):
@@ -335,93 +387,19 @@ pub fn validate_trajectory(
     limits: &Limits,
 ) -> Result<Peaks, ValidationError> {
     check_limits(limits)?;
-    let mut peaks = Peaks {
-        min_q: [f64::INFINITY; N_JOINTS],
-        max_q: [f64::NEG_INFINITY; N_JOINTS],
-        ..Peaks::default()
-    };
+    let mut checker = SampleChecker::new(model, limits);
     let duration = trajectory.duration_s();
     let n = (duration / limits.sample_period_s).ceil().max(0.0) as usize;
-    let (lower, upper) = (model.lower_limits(), model.upper_limits());
-    // Worst per (quantity, joint) over the whole trajectory.
-    let mut worst: [[Option<(f64, Violation)>; N_JOINTS]; 4] = [[None; N_JOINTS]; 4];
     for k in 0..=n {
         let t = (k as f64 * limits.sample_period_s).min(duration);
         let s = trajectory.sample(t);
-        let torque = model.rnea(&s.q, &s.qd, &s.qdd);
         let segment = knot_times_s
             .partition_point(|&kt| kt <= t)
             .saturating_sub(1)
             .min(knot_times_s.len().saturating_sub(2));
         let at_knot = knot_times_s.iter().position(|&kt| (kt - t).abs() < 1e-12);
-        peaks.samples += 1;
-        for j in 0..N_JOINTS {
-            peaks.min_q[j] = peaks.min_q[j].min(s.q[j]);
-            peaks.max_q[j] = peaks.max_q[j].max(s.q[j]);
-            for (peak, v) in [
-                (&mut peaks.velocity[j], s.qd[j]),
-                (&mut peaks.acceleration[j], s.qdd[j]),
-                (&mut peaks.torque[j], torque[j]),
-            ] {
-                if v.abs() > peak.value || v.is_nan() {
-                    *peak = Peak {
-                        value: v.abs(),
-                        signed: v,
-                        t_s: t,
-                    };
-                }
-            }
-            let mut consider =
-                |qi: usize, quantity: Quantity, value: f64, limit: f64, excess: f64| {
-                    // NaN counts as the worst excess of all.
-                    let excess = if excess.is_nan() {
-                        f64::INFINITY
-                    } else {
-                        excess
-                    };
-                    if excess > 0.0 && worst[qi][j].is_none_or(|(e, _)| excess > e) {
-                        worst[qi][j] = Some((
-                            excess,
-                            Violation {
-                                quantity,
-                                segment,
-                                at_knot,
-                                joint: j + 1,
-                                t_s: t,
-                                value,
-                                limit,
-                            },
-                        ));
-                    }
-                };
-            if s.q[j].is_nan() || s.q[j] < lower[j] {
-                consider(0, Quantity::Position, s.q[j], lower[j], lower[j] - s.q[j]);
-            } else if s.q[j] > upper[j] {
-                consider(0, Quantity::Position, s.q[j], upper[j], s.q[j] - upper[j]);
-            }
-            for (qi, quantity, v, lim) in [
-                (1, Quantity::Velocity, s.qd[j], limits.max_velocity_rad_s[j]),
-                (
-                    2,
-                    Quantity::Acceleration,
-                    s.qdd[j],
-                    limits.max_acceleration_rad_s2[j],
-                ),
-                (3, Quantity::Torque, torque[j], limits.max_torque_nm[j]),
-            ] {
-                consider(qi, quantity, v, lim.copysign(v), v.abs() - lim);
-            }
-        }
+        checker.check(t, &s.q, &s.qd, &s.qdd, segment, at_knot);
     }
-    let mut violations: Vec<Violation> =
-        worst.iter().flatten().flatten().map(|(_, v)| *v).collect();
-    if violations.is_empty() {
-        Ok(peaks)
-    } else {
-        violations.sort_by(|a, b| a.t_s.total_cmp(&b.t_s).then(a.joint.cmp(&b.joint)));
-        Err(ValidationError::Exceeded {
-            violations,
-            peaks: Box::new(peaks),
-        })
-    }
+    let violations = checker.take_worst();
+    checker.finish(violations)
 }
