@@ -4,7 +4,8 @@ clock). Start the node with the rate to test, e.g. `puma serve --state-rate 1000
 
     python3 clients/python/latency.py [--seconds 10] [--endpoint tcp/127.0.0.1:7447]
 
-Also times a task request round trip (a refused `move`, answered without queueing).
+Also times two task round trips: a refused `move` (answered without queueing) and a
+controller switch (through the task queue and the servo loop).
 Prints one JSON line.
 """
 
@@ -53,13 +54,22 @@ def main():
             pass
         rtt.append((time.perf_counter() - t0) * 1e3)
     rtt.sort()
+    # A command carried out by the servo loop: a controller switch (executor, loop, reply).
+    switch = []
+    for _ in range(200):
+        t0 = time.perf_counter()
+        client.controller("pd")
+        switch.append((time.perf_counter() - t0) * 1e3)
+    switch.sort()
     client.close()
     print(json.dumps({
         "messages": n,
         "rate_hz": n / args.seconds,
         "state_latency_us": {"p50": quantile(lat, 0.5), "p99": quantile(lat, 0.99),
                              "max": lat[-1] if lat else None},
-        "task_round_trip_ms": {"p50": quantile(rtt, 0.5), "p99": quantile(rtt, 0.99)},
+        "refused_task_round_trip_ms": {"p50": quantile(rtt, 0.5), "p99": quantile(rtt, 0.99)},
+        "controller_switch_round_trip_ms": {"p50": quantile(switch, 0.5),
+                                            "p99": quantile(switch, 0.99)},
     }))
 
 
