@@ -130,9 +130,19 @@ pub fn run(model: &Model, effort: Effort) -> Vec<Timing> {
         out.push(Timing {
             key,
             what,
-            median_ns: servo_tick_ns(model, name, effort),
+            median_ns: servo_tick_ns(model, name, effort, false),
         });
     }
+    out.push(Timing {
+        key: "stream_tick_ns",
+        what: "servo tick teleoperating (inverse Jacobian, limits, dead-man), ct-full",
+        median_ns: servo_tick_ns(model, "ct-full", effort, true),
+    });
+    out.push(Timing {
+        key: "state_json_ns",
+        what: "one state message for the network: status to JSON",
+        median_ns: state_json_ns(model, effort),
+    });
     out.push(Timing {
         key: "sim_step_ns",
         what: "plant sub-step (friction, backlash, motors)",
@@ -145,7 +155,9 @@ pub fn run(model: &Model, effort: Effort) -> Vec<Timing> {
 /// extend the counters, filter velocities, sample the trajectory, run the supervisor (limits,
 /// potentiometer cross-check, momentum-observer collision check), the controller, the DAC
 /// conversion and the log push. The simulated plant is not advanced between the timed ticks.
-fn servo_tick_ns(model: &Model, controller: &str, effort: Effort) -> f64 {
+/// With `streaming`, the tick follows a teleoperation stream instead (a fresh command written
+/// before each tick, as a network node does).
+fn servo_tick_ns(model: &Model, controller: &str, effort: Effort, streaming: bool) -> f64 {
     use puma_servo::{Command, ServoConfig, ServoLoop};
     let arm = puma_sim::SimulatedArm::new(puma_sim::SimOptions {
         initial_q: Some(puma_model::poses::nominal()),
@@ -162,6 +174,17 @@ fn servo_tick_ns(model: &Model, controller: &str, effort: Effort) -> f64 {
     .expect("servo loop");
     servo.calibrate(Default::default()).expect("calibration");
     let mut handle = servo.take_handle().expect("handle");
+    if streaming {
+        let twist = [1e-4, 0.0, 0.0, 0.0, 0.0, 0.0];
+        handle.stream(twist);
+        let _ = handle.send(Command::StartStream);
+        servo.run_ticks(1);
+        assert_eq!(servo.state(), puma_servo::ServoState::Streaming);
+        return median_ns_per_call(effort, |_| {
+            handle.stream(twist);
+            servo.tick_only()
+        });
+    }
     let here = JointVector::from(servo.status().q_des);
     let there = here + JointVector::repeat(0.01);
     let _ = handle.send(Command::Move(Box::new(
@@ -169,6 +192,24 @@ fn servo_tick_ns(model: &Model, controller: &str, effort: Effort) -> f64 {
     )));
     servo.run_ticks(1);
     median_ns_per_call(effort, |_| servo.tick_only())
+}
+
+/// What the control node does for each state message: the loop's status to the published JSON.
+fn state_json_ns(model: &Model, effort: Effort) -> f64 {
+    let arm = puma_sim::SimulatedArm::new(puma_sim::SimOptions::default());
+    let servo = puma_servo::ServoLoop::new(
+        arm,
+        model.clone(),
+        &puma_hw::IoConfig::puma560(),
+        Box::new(puma_control::AnyController::by_name("pd").expect("known")),
+        puma_servo::ServoConfig::default(),
+    )
+    .expect("servo loop");
+    let status = servo.status();
+    median_ns_per_call(effort, |_| {
+        let state = puma_tasks::wire::ArmState::from_status(black_box(&status));
+        black_box(serde_json::to_string(&state).expect("serialisable"));
+    })
 }
 
 /// One plant sub-step of the simulated arm in motion: joints slipping with friction, wrist gears

@@ -1,8 +1,10 @@
 //! # puma: the openpuma command line
 //!
 //! The top of the seed paper's Figure 2 stack as a user sees it: one binary whose subcommands
-//! query the model (`puma model`), demonstrate it on the named poses (`puma poses`) and time it
-//! (`puma bench`). Later stages of the stack add their commands here.
+//! query the model (`puma model`, `puma poses`), calibrate and drive the simulated arm
+//! (`puma calibrate`, `hold`, `jog`, `servo-stats`), plan and run the paper's experiment
+//! (`puma plan`, `experiment`), serve the arm on the network (`puma serve`, `puma node
+//! control|planner|task`) and time it all (`puma bench`).
 
 use std::io::{self, IsTerminal};
 use std::path::PathBuf;

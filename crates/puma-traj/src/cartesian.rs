@@ -191,27 +191,12 @@ impl Trajectory for SampledTrajectory {
     }
 
     fn sample(&self, t_s: f64) -> Setpoint {
-        let t = if t_s.is_nan() { 0.0 } else { t_s.max(0.0) };
-        let last = &self.samples[self.samples.len() - 1];
-        if t >= last.t_s {
-            return Setpoint::rest(last.q);
-        }
-        // First sample with time > t; t < last time so 1 <= i <= len - 1.
-        let i = self
-            .samples
-            .partition_point(|s| s.t_s <= t)
-            .clamp(1, self.samples.len() - 1);
-        let (a, b) = (&self.samples[i - 1], &self.samples[i]);
-        let h = b.t_s - a.t_s;
-        let tau = t - a.t_s;
-        let mut sp = Setpoint::rest(JointVector::zeros());
-        for j in 0..N_JOINTS {
-            let c = cubic_coefficients(a.q[j], a.qd[j], b.q[j], b.qd[j], h);
-            sp.q[j] = c[0] + tau * (c[1] + tau * (c[2] + tau * c[3]));
-            sp.qd[j] = c[1] + tau * (2.0 * c[2] + tau * 3.0 * c[3]);
-            sp.qdd[j] = 2.0 * c[2] + tau * 6.0 * c[3];
-        }
-        sp
+        hermite_at(
+            t_s,
+            self.samples.len(),
+            |i| self.samples[i].t_s,
+            |i| (self.samples[i].q, self.samples[i].qd),
+        )
     }
 }
 
@@ -417,27 +402,49 @@ impl Trajectory for HermitePath {
     }
 
     fn sample(&self, t_s: f64) -> Setpoint {
-        let t = if t_s.is_nan() { 0.0 } else { t_s.max(0.0) };
-        let n = self.times_s.len();
-        if t >= self.times_s[n - 1] {
-            return Setpoint::rest(self.q[n - 1]);
-        }
-        let i = self.times_s.partition_point(|&s| s <= t).clamp(1, n - 1);
-        let h = self.times_s[i] - self.times_s[i - 1];
-        let tau = t - self.times_s[i - 1];
-        let mut sp = Setpoint::rest(JointVector::zeros());
-        for j in 0..N_JOINTS {
-            let c = cubic_coefficients(
-                self.q[i - 1][j],
-                self.qd[i - 1][j],
-                self.q[i][j],
-                self.qd[i][j],
-                h,
-            );
-            sp.q[j] = c[0] + tau * (c[1] + tau * (c[2] + tau * c[3]));
-            sp.qd[j] = c[1] + tau * (2.0 * c[2] + tau * 3.0 * c[3]);
-            sp.qdd[j] = 2.0 * c[2] + tau * 6.0 * c[3];
-        }
-        sp
+        hermite_at(
+            t_s,
+            self.times_s.len(),
+            |i| self.times_s[i],
+            |i| (self.q[i], self.qd[i]),
+        )
     }
+}
+
+/// Cubic Hermite interpolation at `t_s` between `n >= 2` samples with increasing times `time(i)`
+/// and values `(q, qd)(i)`; at rest at the last sample beyond the end, the first before the
+/// start (NaN counts as the start).
+fn hermite_at(
+    t_s: f64,
+    n: usize,
+    time: impl Fn(usize) -> f64,
+    value: impl Fn(usize) -> (JointVector, JointVector),
+) -> Setpoint {
+    let t = if t_s.is_nan() { 0.0 } else { t_s.max(0.0) };
+    if t >= time(n - 1) {
+        return Setpoint::rest(value(n - 1).0);
+    }
+    // First sample with time > t; t < last time so 1 <= i <= n - 1.
+    let (mut lo, mut hi) = (0usize, n);
+    while lo < hi {
+        let mid = (lo + hi) / 2;
+        if time(mid) <= t {
+            lo = mid + 1;
+        } else {
+            hi = mid;
+        }
+    }
+    let i = lo.clamp(1, n - 1);
+    let (t0, t1) = (time(i - 1), time(i));
+    let ((q0, qd0), (q1, qd1)) = (value(i - 1), value(i));
+    let h = t1 - t0;
+    let tau = t - t0;
+    let mut sp = Setpoint::rest(JointVector::zeros());
+    for j in 0..N_JOINTS {
+        let c = cubic_coefficients(q0[j], qd0[j], q1[j], qd1[j], h);
+        sp.q[j] = c[0] + tau * (c[1] + tau * (c[2] + tau * c[3]));
+        sp.qd[j] = c[1] + tau * (2.0 * c[2] + tau * 3.0 * c[3]);
+        sp.qdd[j] = 2.0 * c[2] + tau * 6.0 * c[3];
+    }
+    sp
 }
