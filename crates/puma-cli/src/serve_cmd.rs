@@ -179,10 +179,11 @@ pub fn serve(model: &Model, net: &NetArgs, control_args: &ControlArgs) -> anyhow
     let options = net_options(net, true);
     let arm = start_arm(model, control_args)?;
     let session = open_session(&options)?;
-    let control = ControlNode::start(&session, &keys, arm.clone(), control_args.state_rate)?;
+    // The task and planning nodes first: once the state is published, they answer.
     let planner = PlannerNode::start(&session, &keys, model.clone())?;
     let executor = TaskExecutor::spawn(Box::new(arm.clone()), model.clone())?;
     let tasks = TaskNode::start(&session, &keys, executor, false)?;
+    let control = ControlNode::start(&session, &keys, arm.clone(), control_args.state_rate)?;
     eprintln!(
         "puma serve: arm {} listening on {}; state on {} at {} Hz; tasks on {}; Ctrl-C stops",
         keys.arm,

@@ -191,6 +191,26 @@ fn task(s: &zenoh::Session, name: &str, body: Value, timeout_s: u64) -> Value {
     .unwrap_or_else(|| panic!("no reply to task {name}"))
 }
 
+/// A task, retried until a task node answers (it may still be starting).
+fn task_when_up(s: &zenoh::Session, name: &str, body: Value, timeout_s: u64) -> Value {
+    let mut body = body;
+    body["version"] = json!(1);
+    let deadline = Instant::now() + Duration::from_secs(60);
+    loop {
+        let r = query(
+            s,
+            &format!("puma/puma560/task/{name}"),
+            &body.to_string(),
+            Duration::from_secs(timeout_s),
+        );
+        if let Some(r) = r {
+            return r;
+        }
+        assert!(Instant::now() < deadline, "no task node answered {name}");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
 fn python_has_zenoh() {
     let ok = Command::new("python3")
         .args(["-c", "import zenoh"])
@@ -532,7 +552,7 @@ fn killing_the_task_node_mid_motion_stops_the_arm_and_a_restarted_node_reattache
     watch.wait_for("the control node's state", Duration::from_secs(30), |_| {
         true
     });
-    assert_eq!(task(&s, "calibrate", json!({}), 120)["ok"], true);
+    assert_eq!(task_when_up(&s, "calibrate", json!({}), 120)["ok"], true);
     let r = task(
         &s,
         "move",
@@ -561,22 +581,7 @@ fn killing_the_task_node_mid_motion_stops_the_arm_and_a_restarted_node_reattache
     assert!(fraction.iter().all(|f| f.as_f64().unwrap() < 1.0));
     // A new task node takes over.
     let _task_node2 = Proc::puma("puma node task (restarted)", &task_args);
-    let deadline = Instant::now() + Duration::from_secs(30);
-    let home = loop {
-        let r = query(
-            &s,
-            "puma/puma560/task/home",
-            r#"{"version":1,"pose":"ready"}"#,
-            Duration::from_secs(30),
-        );
-        if let Some(r) = r {
-            break r;
-        }
-        assert!(
-            Instant::now() < deadline,
-            "the restarted task node never answered"
-        );
-    };
+    let home = task_when_up(&s, "home", json!({"pose": "ready"}), 30);
     assert_eq!(home["ok"], true, "{home}");
     // Nothing was lost from the control node's log.
     let (ok, out, err) = control.terminate();

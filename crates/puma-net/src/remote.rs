@@ -39,7 +39,15 @@ impl RemoteArm {
             .callback(move |sample| {
                 if let Ok(s) = serde_json::from_slice::<ArmState>(&sample.payload().to_bytes()) {
                     if s.version == API_VERSION {
-                        *sink.lock().unwrap_or_else(|e| e.into_inner()) = Some((s, Instant::now()));
+                        let mut latest = sink.lock().unwrap_or_else(|e| e.into_inner());
+                        // Zenoh may hand samples to callbacks on several threads: keep the
+                        // newest by the publication stamp, never an older one delivered late.
+                        if latest
+                            .as_ref()
+                            .is_none_or(|(l, _)| s.published_unix_ns >= l.published_unix_ns)
+                        {
+                            *latest = Some((s, Instant::now()));
+                        }
                     }
                 }
             })
@@ -125,14 +133,20 @@ impl ArmLink for RemoteArm {
         if value["ok"] == serde_json::Value::Bool(true) {
             let ack: ControlAck = serde_json::from_value(value["ack"].clone())
                 .map_err(|e| TaskError::link(format!("unreadable acknowledgement: {e}")))?;
-            // Wait until the published state shows the motion the acknowledgement names.
+            // Wait until the published state shows the request's effect (a new motion, the
+            // end of a calibration): a state from the acknowledgement's tick on.
             let started = Instant::now();
-            while self
-                .latest()
-                .is_ok_and(|s| s.motion.motion_id < ack.motion_id)
-                && started.elapsed() < STATE_STALE
-            {
-                std::thread::sleep(Duration::from_millis(1));
+            loop {
+                match self.latest() {
+                    Ok(s) if s.ticks >= ack.ticks => break,
+                    _ if started.elapsed() > 2 * STATE_STALE => {
+                        return Err(TaskError::link(format!(
+                            "the control node acknowledged at tick {} but no state from that tick on arrived within 2 s",
+                            ack.ticks
+                        )))
+                    }
+                    _ => std::thread::sleep(Duration::from_millis(1)),
+                }
             }
             Ok(ack)
         } else {

@@ -149,9 +149,11 @@ impl LocalArm {
     /// Carries out a control request: see [`ArmLink::request`].
     pub fn request(&self, request: &ControlRequest) -> Result<ControlAck, TaskError> {
         let calibration = self.request_inner(request)?;
+        let status = self.status();
         Ok(ControlAck {
             version: crate::wire::API_VERSION,
-            motion_id: self.status().motion.motion_id,
+            motion_id: status.motion.motion_id,
+            ticks: status.ticks,
             calibration,
         })
     }

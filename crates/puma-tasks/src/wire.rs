@@ -340,6 +340,9 @@ pub struct ControlAck {
     pub version: u32,
     /// The loop's motion number after the request (the new motion's, for `follow`).
     pub motion_id: u64,
+    /// The loop's tick count when the request was done: a state with at least this many ticks
+    /// shows its effect.
+    pub ticks: u64,
     /// What a calibration found.
     pub calibration: Option<CalibrationSummary>,
 }
