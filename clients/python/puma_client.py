@@ -60,7 +60,10 @@ class PumaClient:
         except ValueError:
             return
         with self._state_lock:
-            self._state = state
+            # Keep the newest by publication stamp: a late, older sample is ignored.
+            if (self._state is None
+                    or state.get("published_unix_ns", 0) >= self._state.get("published_unix_ns", 0)):
+                self._state = state
             listeners = list(self._state_listeners)
         for f in listeners:
             f(state, received_ns)

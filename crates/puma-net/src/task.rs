@@ -214,7 +214,8 @@ pub struct PlannerNode {
 impl PlannerNode {
     /// Starts answering plan requests with `model`.
     pub fn start(session: &zenoh::Session, keys: &Keys, model: Model) -> anyhow::Result<Self> {
-        let here: Arc<Mutex<Option<JointVector>>> = Arc::default();
+        // The newest setpoint, with its publication stamp (a late, older sample is ignored).
+        let here: Arc<Mutex<Option<(JointVector, u128)>>> = Arc::default();
         let state = {
             let here = here.clone();
             session
@@ -222,8 +223,10 @@ impl PlannerNode {
                 .callback(move |sample| {
                     if let Ok(s) = serde_json::from_slice::<ArmState>(&sample.payload().to_bytes())
                     {
-                        *here.lock().unwrap_or_else(|e| e.into_inner()) =
-                            Some(JointVector::from(s.q_des_rad));
+                        let mut here = here.lock().unwrap_or_else(|e| e.into_inner());
+                        if here.is_none_or(|(_, stamp)| s.published_unix_ns >= stamp) {
+                            *here = Some((JointVector::from(s.q_des_rad), s.published_unix_ns));
+                        }
                     }
                 })
                 .wait()
@@ -240,6 +243,7 @@ impl PlannerNode {
                         let start = here
                             .lock()
                             .unwrap_or_else(|e| e.into_inner())
+                            .map(|(q, _)| q)
                             .unwrap_or_else(puma_model::poses::ready);
                         match plan_knots(&model, &knots, start) {
                             Ok(plan) => serde_json::json!({
