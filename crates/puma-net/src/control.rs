@@ -84,7 +84,7 @@ fn error_json(error: &TaskError) -> serde_json::Value {
 /// Turns the differences between two statuses into events.
 fn events_between(before: &Status, now: &Status) -> Vec<serde_json::Value> {
     let mut out = Vec::new();
-    if before.state.name() != now.state.name() || before.state != now.state {
+    if before.state != now.state {
         let (fault, detail) = match now.state {
             puma_servo::ServoState::Fault { reason } => {
                 (Some(reason.name()), Some(reason.to_string()))
@@ -209,6 +209,7 @@ impl ControlNode {
                         Ok(r) => r,
                         Err(e) => return reply_json(&query, &error_json(&e)),
                     };
+                    let slow = matches!(request, puma_tasks::wire::ControlRequest::Calibrate);
                     let arm = arm.clone();
                     let answer = move |query: zenoh::query::Query| match arm.request(&request) {
                         Ok(ack) => reply_json(
@@ -217,10 +218,7 @@ impl ControlNode {
                         ),
                         Err(e) => reply_json(&query, &error_json(&e)),
                     };
-                    if matches!(
-                        serde_json::from_slice::<ControlEnvelope>(&payload).map(|e| e.request),
-                        Ok(puma_tasks::wire::ControlRequest::Calibrate)
-                    ) {
+                    if slow {
                         // Calibration takes seconds: not on Zenoh's callback thread.
                         std::thread::spawn(move || answer(query));
                     } else {

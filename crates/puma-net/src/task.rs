@@ -39,11 +39,11 @@ fn payload(query: &zenoh::query::Query) -> Vec<u8> {
 }
 
 fn failure(name: &str, e: TaskError) -> String {
-    let mut o = serde_json::json!({
+    serde_json::json!({
         "version": API_VERSION, "task_id": null, "task": name, "ok": false, "error": e,
-    });
-    o["evaluation"] = serde_json::Value::Null;
-    o.to_string()
+        "evaluation": null,
+    })
+    .to_string()
 }
 
 fn outcome_text(o: &TaskOutcome) -> String {

@@ -91,7 +91,8 @@ impl ServoThread {
                     }
                     servo.wait_next_tick();
                 }
-                servo.begin_shutdown_stop();
+                // The controlled stop of any motion, then amplifiers off and brakes on.
+                servo.push_own_command(Command::Stop);
                 let started = Instant::now();
                 while matches!(
                     servo.state(),
@@ -144,12 +145,5 @@ impl Drop for ServoThread {
         if let Some(join) = self.join.take() {
             let _ = join.join();
         }
-    }
-}
-
-impl<A: ArmIo + CycleClock> ServoLoop<A> {
-    /// Starts the controlled stop the loop thread runs before it switches off.
-    fn begin_shutdown_stop(&mut self) {
-        self.push_own_command(Command::Stop);
     }
 }

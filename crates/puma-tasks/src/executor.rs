@@ -23,7 +23,7 @@ use crate::evaluation::Evaluation;
 use crate::link::ArmLink;
 use crate::planning::{plan_knots, plan_limits, validate_path, PlanReport};
 use crate::requests::{MoveTarget, QueueMode, Task, TaskRequest};
-use crate::wire::{CalibrationSummary, ControlRequest, PathSpec, API_VERSION};
+use crate::wire::{CalibrationSummary, ControlRequest, JointPath, PathSpec, API_VERSION};
 
 /// What a task returns.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -116,9 +116,8 @@ pub fn precheck(model: &Model, task: &Task) -> Result<(), TaskError> {
             target: target @ MoveTarget::Cartesian { .. },
             ..
         } => cartesian_goal(model, target, &puma_model::poses::ready()).map(|_| ()),
-        Task::Follow { path, .. } => {
-            let p = path.to_path()?;
-            validate_path(model, &p, &knot_times(path, &p)).map(|_| ())
+        Task::Follow { path, built, .. } => {
+            validate_path(model, built, &knot_times(path, built)).map(|_| ())
         }
         _ => Ok(()),
     }
@@ -431,7 +430,11 @@ impl Worker {
             } => self
                 .goal_of(target)
                 .and_then(|goal| self.move_to(id, name, goal, *duration_s, *speed_fraction)),
-            Task::Follow { path, approach } => self.follow(id, name, path, *approach),
+            Task::Follow {
+                path,
+                built,
+                approach,
+            } => self.follow(id, name, path, built, *approach),
             Task::Cancel { .. } | Task::Stop => unreachable!("handled on arrival"),
         };
         let mut outcome = result.unwrap_or_else(|e| TaskOutcome::failed(id, name, e));
@@ -450,7 +453,7 @@ impl Worker {
         goal: JointVector,
         duration_s: Option<f64>,
         speed_fraction: f64,
-    ) -> Result<PathSpec, TaskError> {
+    ) -> Result<(PathSpec, f64), TaskError> {
         joint_goal_within_limits(&self.model, &goal)?;
         let start = JointVector::from(self.link.state()?.q_des_rad);
         let limits = plan_limits(&self.model);
@@ -485,10 +488,13 @@ impl Worker {
                 6.0 * d / t.powi(5),
             ];
         }
-        Ok(PathSpec::Polynomial {
-            times_s: vec![0.0, t],
-            coefficients: vec![c],
-        })
+        Ok((
+            PathSpec::Polynomial {
+                times_s: vec![0.0, t],
+                coefficients: vec![c],
+            },
+            t,
+        ))
     }
 
     fn move_to(
@@ -499,10 +505,9 @@ impl Worker {
         duration_s: Option<f64>,
         speed_fraction: f64,
     ) -> Result<TaskOutcome, TaskError> {
-        let spec = self.joint_move_path(goal, duration_s, speed_fraction)?;
-        let path = spec.to_path()?;
-        validate_path(&self.model, &path, &[0.0, path.duration_s()])?;
-        let evaluation = self.execute_path(spec, &goal)?;
+        let (spec, duration) = self.joint_move_path(goal, duration_s, speed_fraction)?;
+        validate_path(&self.model, &spec.to_path()?, &[0.0, duration])?;
+        let evaluation = self.execute_path(spec, duration, &goal)?;
         Ok(self.motion_outcome(id, name, evaluation))
     }
 
@@ -511,10 +516,10 @@ impl Worker {
         id: u64,
         name: &str,
         spec: &PathSpec,
+        path: &JointPath,
         approach: bool,
     ) -> Result<TaskOutcome, TaskError> {
-        let path = spec.to_path()?;
-        validate_path(&self.model, &path, &knot_times(spec, &path))?;
+        // The path's limits were checked when it was submitted (`precheck`).
         let start = path.sample(0.0).q;
         let goal = path.sample(path.duration_s()).q;
         let here = JointVector::from(self.link.state()?.q_des_rad);
@@ -526,8 +531,8 @@ impl Worker {
                     (start - here).amax()
                 )));
             }
-            let move_spec = self.joint_move_path(start, None, 0.5)?;
-            let eval = self.execute_path(move_spec, &start)?;
+            let (move_spec, move_duration) = self.joint_move_path(start, None, 0.5)?;
+            let eval = self.execute_path(move_spec, move_duration, &start)?;
             if !eval.success {
                 let mut o = self.motion_outcome(id, name, eval);
                 o.error = Some(TaskError::cancelled(format!(
@@ -538,7 +543,7 @@ impl Worker {
             }
             approach_eval = Some(eval);
         }
-        let evaluation = self.execute_path(spec.clone(), &goal)?;
+        let evaluation = self.execute_path(spec.clone(), path.duration_s(), &goal)?;
         let mut o = self.motion_outcome(id, name, evaluation);
         o.approach = approach_eval;
         Ok(o)
@@ -567,15 +572,16 @@ impl Worker {
 
     /// Sends the path, watches it to its end (stopping it on cancel), lets the arm settle,
     /// and evaluates it.
+    /// `duration_s` is the path's duration (s).
     fn execute_path(
         &mut self,
         spec: PathSpec,
+        duration: f64,
         goal: &JointVector,
     ) -> Result<Evaluation, TaskError> {
         if let Some(why) = &self.cancel_current {
             return Err(TaskError::cancelled(why.clone()));
         }
-        let duration = spec.to_path()?.duration_s();
         self.link.beat();
         let ack = self.link.request(&ControlRequest::Follow { path: spec })?;
         let motion_id = ack.motion_id;

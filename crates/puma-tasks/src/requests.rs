@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::TaskError;
 use crate::wire::{
-    check_version, ControllerSpec, PathSpec, MAX_MESSAGE_BYTES, MAX_PATH_DURATION_S,
+    check_version, ControllerSpec, JointPath, PathSpec, MAX_MESSAGE_BYTES, MAX_PATH_DURATION_S,
 };
 
 /// The task names, as in `puma/<arm>/task/<name>`.
@@ -75,8 +75,10 @@ pub enum Task {
     },
     /// Follow a path (from `plan`), moving to its start first if `approach`.
     Follow {
-        /// The path.
+        /// The path as received.
         path: PathSpec,
+        /// The same, built (and checked for arity and finite numbers) once.
+        built: JointPath,
         /// Move to the path's start first when the arm is elsewhere (default true).
         approach: bool,
     },
@@ -355,10 +357,11 @@ pub fn parse_task(name: &str, payload: &[u8]) -> Result<TaskRequest, TaskError> 
         }
         "follow" => {
             let b: FollowBody = body(rest)?;
-            // Numbers and arity now; limits when it runs (against the arm's state then).
-            b.path.to_path()?;
+            // Numbers and arity now; the limits when it is submitted.
+            let built = b.path.to_path()?;
             Task::Follow {
                 path: b.path,
+                built,
                 approach: b.approach.unwrap_or(true),
             }
         }
