@@ -1,7 +1,10 @@
-//! `puma calibrate`: the VAL-II power-on calibration on the simulated arm.
+//! `puma calibrate`: the VAL-II power-on calibration on the simulated arm, run in the servo loop
+//! under the safety supervisor (as every motion of the arm).
 
-use puma_hw::{ArmIo, CalibrationError, CalibrationOptions, N_JOINTS};
+use puma_control::AnyController;
+use puma_hw::{ArmIo, CalibrationError, CalibrationOptions, IoConfig, N_JOINTS};
 use puma_model::Model;
+use puma_servo::{ServoConfig, ServoLoop};
 use puma_sim::{FaultSpec, Pacing, SimOptions, SimulatedArm};
 use serde_json::{json, Value};
 
@@ -23,7 +26,7 @@ pub struct CalibrateArgs {
 
 /// Runs the calibration; returns whether every selected joint was calibrated.
 pub fn run(model: &Model, args: &CalibrateArgs) -> anyhow::Result<bool> {
-    let mut arm = SimulatedArm::new(SimOptions {
+    let arm = SimulatedArm::new(SimOptions {
         seed: args.seed,
         pacing: if args.realtime {
             Pacing::WallClock
@@ -46,8 +49,22 @@ pub fn run(model: &Model, args: &CalibrateArgs) -> anyhow::Result<bool> {
             options.joints[j - 1] = true;
         }
     }
-    let conversion = arm.conversion().clone();
-    let outcome = puma_servo::servo::calibrate_arm(&mut arm, model, &conversion, options);
+    // The controller takes over only once calibrated; the calibration's own servo (the paper's
+    // PD gains) moves the arm until then.
+    let mut servo = ServoLoop::new(
+        arm,
+        model.clone(),
+        &IoConfig::puma560(),
+        Box::new(AnyController::by_name("pd-gravity").expect("built-in controller")),
+        ServoConfig {
+            realtime: args.realtime,
+            ..ServoConfig::default()
+        },
+    )?;
+    let outcome = servo.calibrate(options);
+    // After a fault the loop follows the arm to rest before the run ends.
+    servo.run_until_settled(10.0);
+    let (mut arm, _, _) = servo.finish()?;
 
     let mut rows: Vec<Value> = Vec::new();
     let ok;

@@ -96,7 +96,9 @@ pub fn calibrated_loop(
         config,
     )
     .context("starting the servo loop")?;
-    adjust(servo.limits_mut());
+    let mut limits = *servo.limits();
+    adjust(&mut limits);
+    servo.set_limits(limits);
     servo
         .calibrate(CalibrationOptions::default())
         .context("calibration")?;

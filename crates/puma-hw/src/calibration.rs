@@ -61,6 +61,10 @@ pub struct CalibrationOptions {
     pub ki: [f64; N_JOINTS],
     /// Time after which the whole run is abandoned (s).
     pub timeout_s: f64,
+    /// Acceleration of the search setpoint when it starts and stops (rad/s^2): the setpoint
+    /// reaches the search speed in about 0.1 s instead of stepping to it, so it stays within
+    /// the supervisor's setpoint acceleration and jerk bounds.
+    pub ramp_acceleration_rad_s2: f64,
 }
 
 impl Default for CalibrationOptions {
@@ -81,6 +85,7 @@ impl Default for CalibrationOptions {
             kd: [20.0, 20.0, 20.0, 5.0, 5.0, 5.0],
             ki: [1400.0, 2200.0, 800.0, 80.0, 60.0, 80.0],
             timeout_s: 60.0,
+            ramp_acceleration_rad_s2: 0.5,
         }
     }
 }
@@ -173,6 +178,17 @@ pub enum CalibrationError {
     /// The I/O failed.
     #[error("I/O: {0}")]
     Io(#[from] IoError),
+    /// The safety supervisor stopped the calibration (the servo loop's fault, by name).
+    #[error("stopped by the safety supervisor: {reason}: {message}")]
+    Supervisor {
+        /// The fault's stable name (`following-error`, ...).
+        reason: &'static str,
+        /// The fault in words, with joint, value and limit.
+        message: String,
+    },
+    /// The calibration could not start (e.g. the arm is already calibrated, or in a fault).
+    #[error("calibration refused: {0}")]
+    Refused(String),
 }
 
 /// The outcome of a run: per joint a result or the reason it was refused, and the encoder bank
@@ -222,18 +238,52 @@ enum JointPhase {
 /// Gravity (or any) feed-forward torque from approximate joint angles (rad) -> (N m).
 pub type Feedforward<'a> = &'a dyn Fn(&[f64; N_JOINTS]) -> [f64; N_JOINTS];
 
-/// The calibration as a state machine: feed it each tick's inputs, write the outputs it returns.
-pub struct Calibrator<'a> {
-    conversion: &'a Conversion,
+/// The setpoint of one joint's holding/search servo, in relative coordinates (rad from where the
+/// joint was at the first tick): position, velocity and acceleration, changed only under the
+/// ramp acceleration so that the supervisor's setpoint checks hold during calibration too.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+struct Ramp {
+    q_rad: f64,
+    qd_rad_s: f64,
+    qdd_rad_s2: f64,
+}
+
+impl Ramp {
+    /// Moves towards `velocity_rad_s` under `acceleration_rad_s2`, for one tick of `dt` (s).
+    fn advance(&mut self, velocity_rad_s: f64, acceleration_rad_s2: f64, dt: f64) {
+        let change = (velocity_rad_s - self.qd_rad_s)
+            .clamp(-acceleration_rad_s2 * dt, acceleration_rad_s2 * dt);
+        let qd = self.qd_rad_s + change;
+        self.q_rad += 0.5 * (self.qd_rad_s + qd) * dt;
+        self.qdd_rad_s2 = if dt > 0.0 { change / dt } else { 0.0 };
+        self.qd_rad_s = qd;
+    }
+
+    /// Holds still at `q_rad` (the joint's measured position: the servo stops pushing).
+    fn stop_at(&mut self, q_rad: f64) {
+        *self = Ramp {
+            q_rad,
+            ..Ramp::default()
+        };
+    }
+}
+
+/// The calibration as a state machine: feed it each tick's inputs and the extended encoder
+/// counts, apply the torque it asks for (the servo loop does so through its safety supervisor).
+///
+/// Until the offsets are known, its coarse angles (potentiometer average plus relative encoder
+/// motion, good to about a degree) are the only absolute position there is: the supervisor
+/// checks soft limits, following error and collisions on them.
+pub struct Calibrator {
+    conversion: Conversion,
     options: CalibrationOptions,
     lower_rad: [f64; N_JOINTS],
     upper_rad: [f64; N_JOINTS],
-    feedforward: Option<Feedforward<'a>>,
-    encoders: Option<EncoderBank>,
+    started: bool,
     start_counts: [i64; N_JOINTS],
     first_timestamp_ns: u64,
     last_timestamp_ns: u64,
-    target_rad: [f64; N_JOINTS],
+    ramp: [Ramp; N_JOINTS],
     integral: [f64; N_JOINTS],
     velocity: VelocityFilter,
     pot_sum: [f64; N_JOINTS],
@@ -242,37 +292,50 @@ pub struct Calibrator<'a> {
     phase: [JointPhase; N_JOINTS],
     results: [Option<Result<JointCalibration, CalibrationError>>; N_JOINTS],
     settled: bool,
+    stopped: bool,
 }
 
-/// What one tick asks for.
+/// What one tick asks for, and what it saw.
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CalibrationStep {
-    /// Outputs to write this tick.
+    /// Outputs to write this tick (the torque below through the DAC, amplifiers on).
     pub outputs: RawOutputs,
+    /// Joint torque the servo asks for (N m), before the DAC's clipping.
+    pub torque_nm: [f64; N_JOINTS],
+    /// Coarse joint angles: potentiometer average plus relative encoder motion (rad).
+    pub coarse_q_rad: [f64; N_JOINTS],
+    /// Joint velocities from encoder differences (rad/s).
+    pub qd_rad_s: [f64; N_JOINTS],
+    /// The servo's setpoint in the same coarse angles (rad), its velocity (rad/s) and
+    /// acceleration (rad/s^2).
+    pub target_q_rad: [f64; N_JOINTS],
+    /// Setpoint velocity (rad/s).
+    pub target_qd_rad_s: [f64; N_JOINTS],
+    /// Setpoint acceleration (rad/s^2).
+    pub target_qdd_rad_s2: [f64; N_JOINTS],
     /// Set when the run is over.
     pub finished: bool,
 }
 
-impl<'a> Calibrator<'a> {
+impl Calibrator {
     /// A new run. `lower_rad`/`upper_rad` are the soft limits (the search moves away from the
     /// nearer one).
     pub fn new(
-        conversion: &'a Conversion,
+        conversion: &Conversion,
         options: CalibrationOptions,
         lower_rad: [f64; N_JOINTS],
         upper_rad: [f64; N_JOINTS],
-        feedforward: Option<Feedforward<'a>>,
     ) -> Self {
         Self {
-            conversion,
+            conversion: conversion.clone(),
             options,
             lower_rad,
             upper_rad,
-            feedforward,
-            encoders: None,
+            started: false,
             start_counts: [0; N_JOINTS],
             first_timestamp_ns: 0,
             last_timestamp_ns: 0,
-            target_rad: [0.0; N_JOINTS],
+            ramp: [Ramp::default(); N_JOINTS],
             integral: [0.0; N_JOINTS],
             velocity: VelocityFilter::new(50.0),
             pot_sum: [0.0; N_JOINTS],
@@ -287,6 +350,7 @@ impl<'a> Calibrator<'a> {
             }),
             results: [const { None }; N_JOINTS],
             settled: false,
+            stopped: false,
         }
     }
 
@@ -295,14 +359,33 @@ impl<'a> Calibrator<'a> {
         (self.last_timestamp_ns - self.first_timestamp_ns) as f64 * 1e-9
     }
 
-    fn fail(&mut self, joint: usize, error: CalibrationError) {
+    fn fail(&mut self, joint: usize, error: CalibrationError, rel_rad: f64) {
         self.results[joint] = Some(Err(error));
         self.phase[joint] = JointPhase::Done;
+        self.ramp[joint].stop_at(rel_rad);
     }
 
-    /// One tick. A global fault (power, e-stop, amplifier, encoder jump) is an `Err`; the
-    /// caller must then make the arm safe.
-    pub fn tick(&mut self, inputs: &RawInputs) -> Result<CalibrationStep, CalibrationError> {
+    /// Ends every search where the joints are and holds them there (a controlled stop asked for
+    /// by the supervisor): the run will not finish; the caller switches the arm off once it is at
+    /// rest.
+    pub fn stop(&mut self) {
+        self.stopped = true;
+    }
+
+    /// Whether [`Calibrator::stop`] was called.
+    pub fn is_stopped(&self) -> bool {
+        self.stopped
+    }
+
+    /// One tick. `encoders` holds this tick's extended counts (the caller updates the bank
+    /// first and handles implausible jumps). A global fault (power, e-stop, amplifier) is an
+    /// `Err`; the caller must then make the arm safe.
+    pub fn tick(
+        &mut self,
+        inputs: &RawInputs,
+        encoders: &EncoderBank,
+        feedforward: Option<Feedforward<'_>>,
+    ) -> Result<CalibrationStep, CalibrationError> {
         if inputs.estop_pressed {
             return Err(CalibrationError::EmergencyStop);
         }
@@ -314,43 +397,28 @@ impl<'a> Calibrator<'a> {
                 joint: j + 1,
             }));
         }
-        let conv = self.conversion;
-        let first = self.encoders.is_none();
-        let dt = if first {
+        let ext = encoders.extended();
+        let dt = if !self.started {
+            self.started = true;
             self.first_timestamp_ns = inputs.timestamp_ns;
-            self.encoders = Some(EncoderBank::new(
-                conv.counter_bits(),
-                &inputs.encoder_counts,
-                &conv.max_velocity_rad_s,
-                &conv.counts_per_joint_rad,
-                self.options.period_s,
-            ));
-            let bank = self.encoders.as_ref().expect("just set");
-            self.start_counts = bank.extended();
+            self.start_counts = ext;
             for i in 0..N_JOINTS {
-                self.pot_estimate[i] = conv.pot_to_rad(i, inputs.pot_adc[i]);
+                self.pot_estimate[i] = self.conversion.pot_to_rad(i, inputs.pot_adc[i]);
             }
             self.options.period_s
         } else {
-            let dt = (inputs.timestamp_ns.saturating_sub(self.last_timestamp_ns)) as f64 * 1e-9;
-            let periods = dt / self.options.period_s;
-            self.encoders
-                .as_mut()
-                .expect("initialised")
-                .update(&inputs.encoder_counts, periods)
-                .map_err(CalibrationError::Fault)?;
-            dt
+            (inputs.timestamp_ns.saturating_sub(self.last_timestamp_ns)) as f64 * 1e-9
         };
         self.last_timestamp_ns = inputs.timestamp_ns;
         let now = self.elapsed_s();
         if now > self.options.timeout_s {
             return Err(CalibrationError::Timeout(self.options.timeout_s));
         }
-        let bank = self.encoders.as_ref().expect("initialised");
-        let ext = bank.extended();
         let mut rel = [0.0; N_JOINTS];
         for i in 0..N_JOINTS {
-            rel[i] = conv.delta_counts_to_rad(i, (ext[i] - self.start_counts[i]) as f64);
+            rel[i] = self
+                .conversion
+                .delta_counts_to_rad(i, (ext[i] - self.start_counts[i]) as f64);
         }
         let qd = self.velocity.update(&rel, dt);
 
@@ -360,15 +428,15 @@ impl<'a> Calibrator<'a> {
             if matches!(
                 self.phase[i],
                 JointPhase::Waiting | JointPhase::Searching { .. }
-            ) && conv.pot_code_on_rail(inputs.pot_adc[i])
+            ) && self.conversion.pot_code_on_rail(inputs.pot_adc[i])
             {
-                self.target_rad[i] = rel[i];
                 self.fail(
                     i,
                     CalibrationError::PotOpenCircuit {
                         joint: i + 1,
                         code: inputs.pot_adc[i],
                     },
+                    rel[i],
                 );
             }
         }
@@ -376,7 +444,7 @@ impl<'a> Calibrator<'a> {
             self.pot_samples += 1;
             for i in 0..N_JOINTS {
                 // Refer each sample back to the start position.
-                self.pot_sum[i] += conv.pot_to_rad(i, inputs.pot_adc[i]) - rel[i];
+                self.pot_sum[i] += self.conversion.pot_to_rad(i, inputs.pot_adc[i]) - rel[i];
                 self.pot_estimate[i] = self.pot_sum[i] / self.pot_samples as f64;
             }
             if now >= self.options.settle_s {
@@ -385,8 +453,12 @@ impl<'a> Calibrator<'a> {
         }
 
         let mut clear = [false; N_JOINTS];
-        if self.settled {
-            self.advance_searches(inputs, &rel, now, &mut clear);
+        if self.stopped {
+            for r in self.ramp.iter_mut() {
+                r.advance(0.0, self.options.ramp_acceleration_rad_s2, dt);
+            }
+        } else if self.settled {
+            self.advance_searches(inputs, encoders, &rel, now, dt, &mut clear);
         }
 
         // Servo every joint on its relative target.
@@ -394,23 +466,22 @@ impl<'a> Calibrator<'a> {
         for i in 0..N_JOINTS {
             coarse[i] = self.pot_estimate[i] + rel[i];
         }
-        let ff = self
-            .feedforward
-            .map(|f| f(&coarse))
-            .unwrap_or([0.0; N_JOINTS]);
+        let ff = feedforward.map(|f| f(&coarse)).unwrap_or([0.0; N_JOINTS]);
         let mut torque = [0.0; N_JOINTS];
         for i in 0..N_JOINTS {
             let o = &self.options;
-            let e = self.target_rad[i] - rel[i];
-            let limit = 0.3 * conv.max_joint_torque_nm[i];
+            let e = self.ramp[i].q_rad - rel[i];
+            let limit = 0.3 * self.conversion.max_joint_torque_nm[i];
             self.integral[i] = (self.integral[i] + o.ki[i] * e * dt).clamp(-limit, limit);
-            torque[i] = o.kp[i] * e - o.kd[i] * qd[i] + self.integral[i] + ff[i];
+            torque[i] =
+                o.kp[i] * e + o.kd[i] * (self.ramp[i].qd_rad_s - qd[i]) + self.integral[i] + ff[i];
         }
-        let dac = conv.torque_to_dac(&torque);
-        let finished = self
-            .phase
-            .iter()
-            .all(|p| matches!(p, JointPhase::Idle | JointPhase::Done));
+        let dac = self.conversion.torque_to_dac(&torque);
+        let finished = !self.stopped
+            && self
+                .phase
+                .iter()
+                .all(|p| matches!(p, JointPhase::Idle | JointPhase::Done));
         Ok(CalibrationStep {
             outputs: RawOutputs {
                 dac_codes: dac.codes,
@@ -418,6 +489,12 @@ impl<'a> Calibrator<'a> {
                 brakes_released: true,
                 clear_index_latch: clear,
             },
+            torque_nm: torque,
+            coarse_q_rad: coarse,
+            qd_rad_s: qd,
+            target_q_rad: std::array::from_fn(|i| self.pot_estimate[i] + self.ramp[i].q_rad),
+            target_qd_rad_s: self.ramp.map(|r| r.qd_rad_s),
+            target_qdd_rad_s2: self.ramp.map(|r| r.qdd_rad_s2),
             finished,
         })
     }
@@ -425,15 +502,17 @@ impl<'a> Calibrator<'a> {
     fn advance_searches(
         &mut self,
         inputs: &RawInputs,
+        encoders: &EncoderBank,
         rel: &[f64; N_JOINTS],
         now: f64,
+        dt: f64,
         clear: &mut [bool; N_JOINTS],
     ) {
-        let conv = self.conversion;
         let searching = self
             .phase
             .iter()
             .any(|p| matches!(p, JointPhase::Searching { .. }));
+        let accel = self.options.ramp_acceleration_rad_s2;
         for i in 0..N_JOINTS {
             match self.phase[i] {
                 JointPhase::Waiting if !self.options.sequential || !searching => {
@@ -450,8 +529,13 @@ impl<'a> Calibrator<'a> {
                         direction,
                         ticks: 0,
                     };
+                    self.ramp[i].stop_at(self.ramp[i].q_rad);
                     clear[i] = true;
                     if self.options.sequential {
+                        // The others keep holding this tick.
+                        for r in self.ramp.iter_mut() {
+                            r.advance(0.0, accel, dt);
+                        }
                         return;
                     }
                 }
@@ -462,8 +546,8 @@ impl<'a> Calibrator<'a> {
                     ticks,
                 } => {
                     let elapsed = now - started_s;
-                    let commanded = self.options.search_speed_rad_s[i] * elapsed;
-                    self.target_rad[i] = start_rad + direction * commanded;
+                    self.ramp[i].advance(direction * self.options.search_speed_rad_s[i], accel, dt);
+                    let commanded = (self.ramp[i].q_rad - start_rad).abs();
                     self.phase[i] = JointPhase::Searching {
                         started_s,
                         start_rad,
@@ -473,55 +557,23 @@ impl<'a> Calibrator<'a> {
                     let moved = rel[i] - start_rad;
                     // The latch cleared by this search's first write shows from the second read.
                     if ticks >= 2 && inputs.index_latched[i] {
-                        let bank = self.encoders.as_ref().expect("initialised");
-                        let latch = bank.counter(i).extend_nearby(inputs.index_latch_counts[i]);
-                        let latch_rel =
-                            conv.delta_counts_to_rad(i, (latch - self.start_counts[i]) as f64);
-                        let coarse = self.pot_estimate[i] + latch_rel;
-                        let index_rad = conv.nearest_index_rad(i, coarse);
-                        let spacing = conv.index_spacing_rad[i];
-                        let distance = (coarse - index_rad).abs();
-                        self.target_rad[i] = rel[i];
-                        if distance > self.options.index_tolerance * spacing {
-                            self.fail(
-                                i,
-                                CalibrationError::PotDisagrees {
-                                    joint: i + 1,
-                                    coarse_rad: coarse,
-                                    distance_rad: distance,
-                                    tolerance_rad: self.options.index_tolerance * spacing,
-                                },
-                            );
-                        } else {
-                            let k = ((index_rad - conv.index_phase_joint_rad[i]) / spacing).round();
-                            let offset = latch as f64 - conv.rad_to_counts(i, index_rad);
-                            self.results[i] = Some(Ok(JointCalibration {
-                                joint: i + 1,
-                                pot_estimate_rad: self.pot_estimate[i],
-                                index: k as i64,
-                                index_rad,
-                                pot_error_rad: coarse - index_rad,
-                                offset_counts: offset.round() as i64,
-                                time_s: now,
-                            }));
-                            self.phase[i] = JointPhase::Done;
-                        }
+                        self.latch_found(i, inputs, encoders, rel[i], now);
                         continue;
                     }
+                    let conv = &self.conversion;
                     let travelled_revs =
                         (conv.rad_to_counts(i, moved)).abs() / conv.counts_per_motor_rev[i] as f64;
                     if travelled_revs > self.options.max_travel_motor_revs {
-                        self.target_rad[i] = rel[i];
                         self.fail(
                             i,
                             CalibrationError::NoIndex {
                                 joint: i + 1,
                                 travelled_motor_revs: travelled_revs,
                             },
+                            rel[i],
                         );
                     } else if elapsed > self.options.stall_time_s && moved.abs() < 0.25 * commanded
                     {
-                        self.target_rad[i] = rel[i];
                         self.fail(
                             i,
                             CalibrationError::JointDoesNotMove {
@@ -530,22 +582,69 @@ impl<'a> Calibrator<'a> {
                                 commanded_rad: commanded,
                                 waited_s: elapsed,
                             },
+                            rel[i],
                         );
                     }
                 }
-                _ => {}
+                _ => self.ramp[i].advance(0.0, accel, dt),
             }
         }
     }
 
-    /// The report (call once the run is finished).
-    pub fn into_report(self) -> CalibrationReport {
-        let duration_s = self.elapsed_s();
+    /// The index of joint `i` was latched: pick it, or refuse the joint.
+    fn latch_found(
+        &mut self,
+        i: usize,
+        inputs: &RawInputs,
+        encoders: &EncoderBank,
+        rel_rad: f64,
+        now: f64,
+    ) {
+        let conv = &self.conversion;
+        let latch = encoders
+            .counter(i)
+            .extend_nearby(inputs.index_latch_counts[i]);
+        let latch_rel = conv.delta_counts_to_rad(i, (latch - self.start_counts[i]) as f64);
+        let coarse = self.pot_estimate[i] + latch_rel;
+        let index_rad = conv.nearest_index_rad(i, coarse);
+        let spacing = conv.index_spacing_rad[i];
+        let distance = (coarse - index_rad).abs();
+        let tolerance = self.options.index_tolerance * spacing;
+        if distance > tolerance {
+            self.fail(
+                i,
+                CalibrationError::PotDisagrees {
+                    joint: i + 1,
+                    coarse_rad: coarse,
+                    distance_rad: distance,
+                    tolerance_rad: tolerance,
+                },
+                rel_rad,
+            );
+            return;
+        }
+        let k = ((index_rad - conv.index_phase_joint_rad[i]) / spacing).round();
+        let offset = latch as f64 - conv.rad_to_counts(i, index_rad);
+        self.results[i] = Some(Ok(JointCalibration {
+            joint: i + 1,
+            pot_estimate_rad: self.pot_estimate[i],
+            index: k as i64,
+            index_rad,
+            pot_error_rad: coarse - index_rad,
+            offset_counts: offset.round() as i64,
+            time_s: now,
+        }));
+        self.phase[i] = JointPhase::Done;
+        self.ramp[i].stop_at(rel_rad);
+    }
+
+    /// The report (call once the run is finished), with the encoder bank whose extended counts
+    /// the offsets refer to.
+    pub fn into_report(self, encoders: &EncoderBank) -> CalibrationReport {
+        let duration_s = if self.started { self.elapsed_s() } else { 0.0 };
         CalibrationReport {
             joints: self.results,
-            encoders: self.encoders.unwrap_or_else(|| {
-                EncoderBank::new(16, &[0; N_JOINTS], &[1.0; N_JOINTS], &[1.0; N_JOINTS], 1e-3)
-            }),
+            encoders: encoders.clone(),
             duration_s,
         }
     }
@@ -553,6 +652,11 @@ impl<'a> Calibrator<'a> {
 
 /// Runs a whole calibration on an arm, paced by its clock, and leaves the arm safe (amplifiers
 /// off, brakes on) whatever the outcome.
+///
+/// This is the I/O-level routine on its own, **without the safety supervisor**: it exists to
+/// test the routine against an arm model at the I/O layer. Programs that move an arm calibrate
+/// through the servo loop (`puma_servo::ServoLoop::calibrate`), where every check of the
+/// supervisor runs during the calibration too.
 pub fn calibrate<A: ArmIo + CycleClock>(
     arm: &mut A,
     conversion: &Conversion,
@@ -561,15 +665,34 @@ pub fn calibrate<A: ArmIo + CycleClock>(
     upper_rad: [f64; N_JOINTS],
     feedforward: Option<Feedforward<'_>>,
 ) -> Result<CalibrationReport, CalibrationError> {
-    let mut calibrator = Calibrator::new(conversion, options, lower_rad, upper_rad, feedforward);
+    let mut calibrator = Calibrator::new(conversion, options, lower_rad, upper_rad);
     let period_ns = (options.period_s * 1e9).round() as u64;
     let mut deadline = arm.now_ns();
+    let mut encoders: Option<EncoderBank> = None;
+    let mut last_timestamp_ns = 0;
     let outcome = loop {
         let inputs = match arm.read_inputs() {
             Ok(i) => i,
             Err(e) => break Err(CalibrationError::Io(e)),
         };
-        match calibrator.tick(&inputs) {
+        let bank = match encoders.as_mut() {
+            None => encoders.insert(EncoderBank::new(
+                conversion.counter_bits(),
+                &inputs.encoder_counts,
+                &conversion.max_velocity_rad_s,
+                &conversion.counts_per_joint_rad,
+                options.period_s,
+            )),
+            Some(bank) => {
+                let dt = inputs.timestamp_ns.saturating_sub(last_timestamp_ns) as f64 * 1e-9;
+                if let Err(e) = bank.update(&inputs.encoder_counts, dt / options.period_s) {
+                    break Err(CalibrationError::Fault(e));
+                }
+                bank
+            }
+        };
+        last_timestamp_ns = inputs.timestamp_ns;
+        match calibrator.tick(&inputs, bank, feedforward) {
             Ok(step) => {
                 if let Err(e) = arm.write_outputs(&step.outputs) {
                     break Err(CalibrationError::Io(e));
@@ -587,5 +710,6 @@ pub fn calibrate<A: ArmIo + CycleClock>(
     let safe = arm.write_outputs(&RawOutputs::SAFE);
     outcome?;
     safe?;
-    Ok(calibrator.into_report())
+    let bank = encoders.expect("a finished run has read the arm at least once");
+    Ok(calibrator.into_report(&bank))
 }

@@ -24,26 +24,42 @@ pub struct PositionOverflowTest {
 }
 
 impl PositionOverflowTest {
-    /// Checks encoder positions and, optionally, potentiometer positions.
+    /// Checks encoder positions and, optionally, potentiometer positions; the first violation.
     pub fn check(
         &self,
         encoder_rad: &[f64; N_JOINTS],
         pot_rad: Option<&[f64; N_JOINTS]>,
     ) -> Result<(), HwFault> {
+        let mut first = None;
+        self.for_each_violation(encoder_rad, pot_rad, |f| {
+            first.get_or_insert(f);
+        });
+        first.map_or(Ok(()), Err)
+    }
+
+    /// Checks every joint and reports every violation, joint by joint (the supervisor records
+    /// them all, not only the first). A potentiometer given as NaN (e.g. open circuit) is not
+    /// compared.
+    pub fn for_each_violation(
+        &self,
+        encoder_rad: &[f64; N_JOINTS],
+        pot_rad: Option<&[f64; N_JOINTS]>,
+        mut violation: impl FnMut(HwFault),
+    ) {
         for i in 0..N_JOINTS {
             let q = encoder_rad[i];
             if !within(q, self.lower_rad[i], self.upper_rad[i]) {
-                return Err(HwFault::SoftLimit {
+                violation(HwFault::SoftLimit {
                     joint: i + 1,
                     position_rad: q,
                     lower_rad: self.lower_rad[i],
                     upper_rad: self.upper_rad[i],
                 });
             }
-            if let Some(pot) = pot_rad {
+            if let Some(pot) = pot_rad.filter(|p| !p[i].is_nan()) {
                 let tolerance = self.pot_tolerance_rad[i];
                 if !within(q - pot[i], -tolerance, tolerance) {
-                    return Err(HwFault::EncoderPotMismatch {
+                    violation(HwFault::EncoderPotMismatch {
                         joint: i + 1,
                         encoder_rad: q,
                         pot_rad: pot[i],
@@ -52,7 +68,6 @@ impl PositionOverflowTest {
                 }
             }
         }
-        Ok(())
     }
 }
 
@@ -64,19 +79,31 @@ pub struct VelocityTest {
 }
 
 impl VelocityTest {
-    /// Checks joint speeds (a NaN speed fails too).
+    /// Checks joint speeds (a NaN speed fails too); the first violation.
     pub fn check(&self, velocity_rad_s: &[f64; N_JOINTS]) -> Result<(), HwFault> {
+        let mut first = None;
+        self.for_each_violation(velocity_rad_s, |f| {
+            first.get_or_insert(f);
+        });
+        first.map_or(Ok(()), Err)
+    }
+
+    /// Checks every joint and reports every violation.
+    pub fn for_each_violation(
+        &self,
+        velocity_rad_s: &[f64; N_JOINTS],
+        mut violation: impl FnMut(HwFault),
+    ) {
         for i in 0..N_JOINTS {
             let limit = self.limit_rad_s[i];
             if !within(velocity_rad_s[i], -limit, limit) {
-                return Err(HwFault::Overspeed {
+                violation(HwFault::Overspeed {
                     joint: i + 1,
                     velocity_rad_s: velocity_rad_s[i],
                     limit_rad_s: self.limit_rad_s[i],
                 });
             }
         }
-        Ok(())
     }
 }
 

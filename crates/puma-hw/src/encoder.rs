@@ -55,6 +55,13 @@ impl CounterExtender {
         d
     }
 
+    /// Takes `raw` as the counter's new value without changing the extended count (the change
+    /// since the last value is discarded).
+    #[inline]
+    pub fn rebase(&mut self, raw: u32) {
+        self.last_raw = raw & Self::mask_of(self.bits);
+    }
+
     /// The 64-bit count.
     #[inline]
     pub fn extended(&self) -> i64 {
@@ -136,6 +143,34 @@ impl EncoderBank {
         Ok(self.extended())
     }
 
+    /// Accepts new raw values whatever they are, and reports the first implausible change. A
+    /// counter that jumped keeps its last good extended count and continues from the new raw
+    /// value: the jump itself is discarded, so motion after the fault is still measured (what
+    /// the supervisor needs to see the arm come to rest), while the absolute position of that
+    /// joint is no longer to be trusted (the fault says so and costs the calibration).
+    pub fn update_rebasing(
+        &mut self,
+        raw: &[u32; N_JOINTS],
+        elapsed_periods: f64,
+    ) -> ([i64; N_JOINTS], Option<HwFault>) {
+        let mut fault = None;
+        for i in 0..N_JOINTS {
+            let d = self.counters[i].delta(raw[i]);
+            let limit = self.threshold(i, elapsed_periods);
+            if d.abs() > limit {
+                fault.get_or_insert(HwFault::EncoderJump {
+                    joint: i + 1,
+                    delta_counts: d,
+                    limit_counts: limit,
+                });
+                self.counters[i].rebase(raw[i]);
+            } else {
+                self.counters[i].update(raw[i]);
+            }
+        }
+        (self.extended(), fault)
+    }
+
     /// The 64-bit counts.
     pub fn extended(&self) -> [i64; N_JOINTS] {
         let mut out = [0; N_JOINTS];
@@ -155,6 +190,35 @@ impl EncoderBank {
 mod tests {
     use super::*;
     use proptest::prelude::*;
+
+    #[test]
+    fn a_jump_is_reported_and_discarded_and_counting_goes_on() {
+        let mut bank = EncoderBank::new(
+            16,
+            &[100; N_JOINTS],
+            &[1.0; N_JOINTS],
+            &[10_000.0; N_JOINTS],
+            1e-3,
+        );
+        let mut raw = [100u32; N_JOINTS];
+        raw[2] += 5000;
+        let (ext, fault) = bank.update_rebasing(&raw, 1.0);
+        assert!(matches!(
+            fault,
+            Some(HwFault::EncoderJump {
+                joint: 3,
+                delta_counts: 5000,
+                ..
+            })
+        ));
+        assert_eq!(ext[2], 100);
+        raw[2] += 7;
+        raw[0] += 3;
+        let (ext, fault) = bank.update_rebasing(&raw, 1.0);
+        assert_eq!(fault, None);
+        assert_eq!(ext[2], 107);
+        assert_eq!(ext[0], 103);
+    }
 
     #[test]
     fn wraps_forwards_and_backwards() {

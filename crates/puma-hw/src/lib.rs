@@ -30,8 +30,8 @@ pub mod io;
 pub mod state;
 
 pub use calibration::{
-    calibrate, CalibrationError, CalibrationOptions, CalibrationReport, Calibrator,
-    JointCalibration,
+    calibrate, CalibrationError, CalibrationOptions, CalibrationReport, CalibrationStep,
+    Calibrator, Feedforward, JointCalibration,
 };
 pub use checks::{PositionOverflowTest, VelocityTest};
 pub use config::{ConfigError, IoConfig, JointIoConfig};

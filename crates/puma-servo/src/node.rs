@@ -15,8 +15,10 @@ use std::time::{Duration, Instant};
 
 use puma_hw::{ArmIo, CycleClock};
 
+use crate::command::{Command, ServoHandle};
 use crate::log::LogSummary;
-use crate::servo::{Command, ServoHandle, ServoLoop, ServoState, Status};
+use crate::servo::{ServoLoop, Status};
+use crate::state::ServoState;
 use crate::stats::TimingSummary;
 
 /// What a loop thread leaves when it ends.
@@ -85,10 +87,6 @@ impl ServoThread {
                 while !stop_flag.load(Ordering::Acquire) {
                     servo.tick();
                     status_in.write(servo.status());
-                    if servo.calibration_pending() {
-                        servo.service_calibration();
-                        status_in.write(servo.status());
-                    }
                     servo.wait_next_tick();
                 }
                 // The controlled stop of any motion, then amplifiers off and brakes on.

@@ -1,9 +1,12 @@
-//! The safety supervisor, modelled on libfranka's reflexes and VAL-II's checks. It runs every
-//! tick before the DAC is written. Each violation has a named [`FaultReason`] carrying the joint,
-//! the value and the limit, and a [`Reaction`]: a controlled stop (decelerate along the path
-//! within limits, then amplifiers off and brakes on) while the arm is still controllable, or
-//! amplifiers off and brakes on at once when it is not (no power, no trustworthy position, an
-//! amplifier down).
+//! The safety supervisor's vocabulary: every fault named ([`FaultReason`], with the joint, the
+//! value and the limit), the [`Reaction`] each calls for, the set of faults seen in a tick
+//! ([`ViolationSet`]) and the limits ([`SafetyLimits`]). The checks and reactions themselves are
+//! in [`crate::supervisor`], in one place.
+//!
+//! A controlled stop (decelerate along the path within limits, then amplifiers off and brakes
+//! on) is the reaction while the arm is still controllable; amplifiers off and brakes on at once
+//! when it is not (no power, no trustworthy position, an amplifier down, a controller gone
+//! wrong).
 
 use puma_hw::{HwFault, N_JOINTS};
 use serde::Serialize;
@@ -238,6 +241,74 @@ impl FaultReason {
         }
     }
 
+    /// Every reason's name, in the order of [`FaultReason::code`].
+    pub const NAMES: [&'static str; 18] = [
+        "emergency-stop",
+        "arm-power-lost",
+        "amplifier-fault",
+        "encoder-jump",
+        "encoder-stuck",
+        "encoder-pot-mismatch",
+        "pot-open-circuit",
+        "soft-limit",
+        "overspeed",
+        "following-error",
+        "setpoint-acceleration",
+        "setpoint-jerk",
+        "torque-saturation",
+        "collision",
+        "non-finite-torque",
+        "watchdog",
+        "stop-timeout",
+        "io-failure",
+    ];
+
+    /// A small number per reason (its index in [`FaultReason::NAMES`]), for sets of reasons.
+    pub fn code(&self) -> u8 {
+        use FaultReason::*;
+        match self {
+            EmergencyStop => 0,
+            ArmPowerLost => 1,
+            AmplifierFault { .. } => 2,
+            EncoderJump { .. } => 3,
+            EncoderStuck { .. } => 4,
+            EncoderPotMismatch { .. } => 5,
+            PotOpenCircuit { .. } => 6,
+            SoftLimit { .. } => 7,
+            Overspeed { .. } => 8,
+            FollowingError { .. } => 9,
+            SetpointAcceleration { .. } => 10,
+            SetpointJerk { .. } => 11,
+            TorqueSaturation { .. } => 12,
+            Collision { .. } => 13,
+            NonFiniteTorque { .. } => 14,
+            Watchdog { .. } => 15,
+            StopTimeout { .. } => 16,
+            IoFailure => 17,
+        }
+    }
+
+    /// The joint (1-based) the fault concerns, if it concerns one.
+    pub fn joint(&self) -> Option<usize> {
+        use FaultReason::*;
+        match *self {
+            AmplifierFault { joint }
+            | EncoderJump { joint, .. }
+            | EncoderStuck { joint, .. }
+            | EncoderPotMismatch { joint, .. }
+            | PotOpenCircuit { joint, .. }
+            | SoftLimit { joint, .. }
+            | Overspeed { joint, .. }
+            | FollowingError { joint, .. }
+            | SetpointAcceleration { joint, .. }
+            | SetpointJerk { joint, .. }
+            | TorqueSaturation { joint, .. }
+            | Collision { joint, .. }
+            | NonFiniteTorque { joint } => Some(joint),
+            EmergencyStop | ArmPowerLost | Watchdog { .. } | StopTimeout { .. } | IoFailure => None,
+        }
+    }
+
     /// Whether the encoder offsets are still trusted after this fault (else the arm must be
     /// calibrated again).
     pub fn keeps_calibration(&self) -> bool {
@@ -297,6 +368,56 @@ impl From<HwFault> for FaultReason {
             HwFault::PotOpenCircuit { joint, code } => FaultReason::PotOpenCircuit { joint, code },
             HwFault::AmplifierFault { joint } => FaultReason::AmplifierFault { joint },
         }
+    }
+}
+
+/// A set of fault reasons by kind (one bit per [`FaultReason::code`]): every violation the
+/// supervisor found in a tick, or over a fault's course. Serialised as the list of names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ViolationSet(u32);
+
+impl ViolationSet {
+    /// The empty set.
+    pub const EMPTY: ViolationSet = ViolationSet(0);
+
+    /// Adds a reason's kind.
+    pub fn insert(&mut self, reason: &FaultReason) {
+        self.0 |= 1 << reason.code();
+    }
+
+    /// Whether a reason of this name is in the set.
+    pub fn contains_name(&self, name: &str) -> bool {
+        self.names().any(|n| n == name)
+    }
+
+    /// Whether the set is empty.
+    pub fn is_empty(&self) -> bool {
+        self.0 == 0
+    }
+
+    /// All the kinds of `other` added to this set.
+    pub fn union(self, other: ViolationSet) -> ViolationSet {
+        ViolationSet(self.0 | other.0)
+    }
+
+    /// The bits, one per [`FaultReason::code`] (as logged).
+    pub fn bits(&self) -> u32 {
+        self.0
+    }
+
+    /// The names, in code order.
+    pub fn names(&self) -> impl Iterator<Item = &'static str> + '_ {
+        FaultReason::NAMES
+            .iter()
+            .enumerate()
+            .filter(|(i, _)| self.0 & (1 << i) != 0)
+            .map(|(_, n)| *n)
+    }
+}
+
+impl Serialize for ViolationSet {
+    fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
+        serializer.collect_seq(self.names())
     }
 }
 
@@ -370,5 +491,95 @@ impl SafetyLimits {
             stop_deceleration_fraction: 0.5,
             stop_timeout_margin_s: 1.0,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn codes_and_names_agree() {
+        let samples = [
+            FaultReason::EmergencyStop,
+            FaultReason::ArmPowerLost,
+            FaultReason::AmplifierFault { joint: 1 },
+            FaultReason::EncoderJump {
+                joint: 1,
+                delta_counts: 1,
+                limit_counts: 0,
+            },
+            FaultReason::EncoderStuck {
+                joint: 1,
+                stuck_s: 0.0,
+                pot_moved_rad: 0.0,
+            },
+            FaultReason::EncoderPotMismatch {
+                joint: 1,
+                encoder_rad: 0.0,
+                pot_rad: 0.0,
+                tolerance_rad: 0.0,
+            },
+            FaultReason::PotOpenCircuit { joint: 1, code: 0 },
+            FaultReason::SoftLimit {
+                joint: 1,
+                value_rad: 0.0,
+                lower_rad: 0.0,
+                upper_rad: 0.0,
+            },
+            FaultReason::Overspeed {
+                joint: 1,
+                value_rad_s: 0.0,
+                limit_rad_s: 0.0,
+            },
+            FaultReason::FollowingError {
+                joint: 1,
+                value_rad: 0.0,
+                limit_rad: 0.0,
+            },
+            FaultReason::SetpointAcceleration {
+                joint: 1,
+                value_rad_s2: 0.0,
+                limit_rad_s2: 0.0,
+            },
+            FaultReason::SetpointJerk {
+                joint: 1,
+                value_rad_s2: 0.0,
+                limit_rad_s2: 0.0,
+            },
+            FaultReason::TorqueSaturation {
+                joint: 1,
+                saturated_s: 0.0,
+                requested_nm: 0.0,
+                limit_nm: 0.0,
+            },
+            FaultReason::Collision {
+                joint: 1,
+                torque_nm: 0.0,
+                threshold_nm: 0.0,
+            },
+            FaultReason::NonFiniteTorque { joint: 1 },
+            FaultReason::Watchdog {
+                misses: 0,
+                limit: 0,
+            },
+            FaultReason::StopTimeout { timeout_s: 0.0 },
+            FaultReason::IoFailure,
+        ];
+        for (i, r) in samples.iter().enumerate() {
+            assert_eq!(r.code() as usize, i);
+            assert_eq!(FaultReason::NAMES[i], r.name());
+        }
+        let mut set = ViolationSet::EMPTY;
+        set.insert(&samples[13]);
+        set.insert(&samples[3]);
+        assert_eq!(
+            set.names().collect::<Vec<_>>(),
+            ["encoder-jump", "collision"]
+        );
+        assert_eq!(
+            serde_json::to_string(&set).unwrap(),
+            r#"["encoder-jump","collision"]"#
+        );
     }
 }

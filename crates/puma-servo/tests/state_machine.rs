@@ -94,8 +94,8 @@ proptest! {
     }
 }
 
-/// An arm whose cycle takes three periods: every tick is late.
-struct SlowArm(SimulatedArm);
+/// An arm whose cycle takes three periods once `.1` is set: every tick is late.
+struct SlowArm(SimulatedArm, bool);
 
 impl ArmIo for SlowArm {
     fn read_inputs(&mut self) -> Result<RawInputs, IoError> {
@@ -112,14 +112,16 @@ impl CycleClock for SlowArm {
     }
     fn wait_until(&mut self, deadline_ns: u64) {
         self.0.wait_until(deadline_ns);
-        std::thread::sleep(std::time::Duration::from_millis(3));
+        if self.1 {
+            std::thread::sleep(std::time::Duration::from_millis(3));
+        }
     }
 }
 
 #[test]
 fn consecutive_late_ticks_trip_the_watchdog() {
     let mut s = puma_servo::ServoLoop::new(
-        SlowArm(sim(33, &[])),
+        SlowArm(sim(33, &[]), true),
         puma_model::Model::puma560(),
         &puma_hw::IoConfig::puma560(),
         Box::new(TestPd),
@@ -129,7 +131,15 @@ fn consecutive_late_ticks_trip_the_watchdog() {
         },
     )
     .unwrap();
+    // The watchdog runs during calibration too: relaxed for it here, as the arm is late from
+    // the first tick.
+    let limits = *s.limits();
+    s.set_limits(puma_servo::SafetyLimits {
+        watchdog_s: 100.0,
+        ..limits
+    });
     s.calibrate(Default::default()).unwrap();
+    s.set_limits(limits);
     s.run_ticks(40);
     assert!(s.timing().deadline_misses >= 20);
     match s.state() {

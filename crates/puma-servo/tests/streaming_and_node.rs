@@ -166,8 +166,18 @@ fn calibration_by_command_and_its_refusals() {
     s.run_ticks(1);
     assert_eq!(s.status().last_rejection, Some(Rejection::NotCalibrated));
     h.send(Command::Calibrate(Box::default())).ok().unwrap();
+    // The calibration runs in the loop's ticks, under the supervisor.
     s.run_ticks(1);
-    let report = h.take_calibration().expect("calibration ran").unwrap();
+    assert_eq!(s.state(), ServoState::Calibrating);
+    let mut outcome = None;
+    for _ in 0..10_000 {
+        s.run_ticks(1);
+        if let Some(o) = h.take_calibration() {
+            outcome = Some(o);
+            break;
+        }
+    }
+    let report = outcome.expect("calibration ran").unwrap();
     assert!(report.all_ok());
     assert_eq!(s.state(), ServoState::Holding);
     // Every joint within a count of the truth.

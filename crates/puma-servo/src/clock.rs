@@ -1,0 +1,115 @@
+//! The loop's clock: absolute deadlines (`start + n * period`, so lateness never accumulates
+//! into drift), the lateness of each tick against the wall clock, the measured period, deadline
+//! skipping after a stall, and the timing statistics.
+
+use std::time::{Duration, Instant};
+
+use puma_hw::CycleClock;
+
+use crate::stats::TimingStats;
+
+pub(crate) struct TickClock {
+    pub period_ns: u64,
+    deadline_ns: u64,
+    wall_origin: Instant,
+    arm_origin_ns: u64,
+    /// Whether lateness is measured against the wall clock.
+    realtime: bool,
+    pub stats: TimingStats,
+    /// Ticks run.
+    pub ticks: u64,
+    /// Arm time of the last tick's inputs (ns).
+    pub last_timestamp_ns: Option<u64>,
+    /// The last tick's start lateness (us) and whether it was a miss.
+    pub last_lateness_us: f64,
+    pub last_missed: bool,
+    /// The last tick's compute time (us).
+    pub last_compute_us: f64,
+}
+
+impl TickClock {
+    pub fn new(rate_hz: f64, realtime: bool, now_ns: u64, miss_threshold_us: f64) -> Self {
+        Self {
+            period_ns: (1e9 / rate_hz).round() as u64,
+            deadline_ns: now_ns,
+            wall_origin: Instant::now(),
+            arm_origin_ns: now_ns,
+            realtime,
+            stats: TimingStats::new(miss_threshold_us),
+            ticks: 0,
+            last_timestamp_ns: None,
+            last_lateness_us: 0.0,
+            last_missed: false,
+            last_compute_us: 0.0,
+        }
+    }
+
+    pub fn period_s(&self) -> f64 {
+        self.period_ns as f64 * 1e-9
+    }
+
+    /// Arm time of the last tick (s).
+    pub fn now_s(&self) -> f64 {
+        self.last_timestamp_ns.unwrap_or(0) as f64 * 1e-9
+    }
+
+    /// Records the start of a tick: its lateness (us) and whether it was a miss.
+    pub fn start_tick(&mut self, arm: &impl CycleClock, tick_start: Instant) -> (f64, bool) {
+        let lateness = if self.realtime {
+            let deadline = arm.wall_instant(self.deadline_ns).unwrap_or_else(|| {
+                self.wall_origin + Duration::from_nanos(self.deadline_ns - self.arm_origin_ns)
+            });
+            if tick_start >= deadline {
+                (tick_start - deadline).as_secs_f64() * 1e6
+            } else {
+                0.0
+            }
+        } else {
+            0.0
+        };
+        let missed = self.stats.record_lateness(lateness);
+        self.last_lateness_us = lateness;
+        self.last_missed = missed;
+        (lateness, missed)
+    }
+
+    /// The measured period up to this tick's inputs (s): the nominal one for the first tick or
+    /// a clock that did not advance.
+    pub fn measure_period(&mut self, timestamp_ns: u64) -> f64 {
+        let dt = match self.last_timestamp_ns {
+            Some(last) if timestamp_ns > last => (timestamp_ns - last) as f64 * 1e-9,
+            _ => self.period_s(),
+        };
+        if self.last_timestamp_ns.is_some() {
+            self.stats.period.record(dt * 1e6);
+        }
+        self.last_timestamp_ns = Some(timestamp_ns);
+        dt
+    }
+
+    /// Ends a tick: counts it and records its compute time.
+    pub fn end_tick(&mut self, tick_start: Instant) {
+        self.ticks += 1;
+        self.last_compute_us = tick_start.elapsed().as_secs_f64() * 1e6;
+        self.stats.compute.record(self.last_compute_us);
+    }
+
+    /// Waits for the next deadline.
+    pub fn wait_next_tick(&mut self, arm: &mut impl CycleClock) {
+        self.deadline_ns += self.period_ns;
+        // After a stall of more than a period, skip the deadlines that passed (counting them as
+        // misses) instead of running the ticks back to back: the controller uses the measured
+        // period, and a burst of catch-up ticks helps nobody.
+        if self.realtime {
+            if let Some(wall) = arm.wall_instant(self.deadline_ns) {
+                let now = Instant::now();
+                if now > wall + Duration::from_nanos(self.period_ns) {
+                    let behind = (now - wall).as_nanos() as u64 / self.period_ns;
+                    self.deadline_ns += behind * self.period_ns;
+                    self.stats.record_skipped(behind);
+                }
+            }
+        }
+        arm.wait_until(self.deadline_ns);
+    }
+}
