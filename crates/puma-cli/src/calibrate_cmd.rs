@@ -29,7 +29,7 @@ pub fn run(model: &Model, args: &CalibrateArgs) -> anyhow::Result<bool> {
     let arm = SimulatedArm::new(SimOptions {
         seed: args.seed,
         pacing: if args.realtime {
-            Pacing::WallClock
+            Pacing::FollowsLoop
         } else {
             Pacing::AsFastAsPossible
         },

@@ -59,6 +59,11 @@ pub struct ControlArgs {
     /// Stop a trajectory when the commanding node's heartbeat is silent this long (ms).
     #[arg(long, default_value_t = 250.0)]
     pub heartbeat_timeout_ms: f64,
+    /// Let the simulated arm follow the wall clock even through host stalls (the arm moves on
+    /// uncontrolled while the loop is stalled, and the watchdog guards it, as with real I/O).
+    /// By default the simulated plant waits for the loop's ticks.
+    #[arg(long)]
+    pub wall_clock_plant: bool,
 }
 
 fn stop_flag() -> anyhow::Result<Arc<AtomicBool>> {
@@ -117,7 +122,11 @@ fn start_arm(model: &Model, args: &ControlArgs) -> anyhow::Result<Arc<LocalArm>>
         .map_err(|e| anyhow::anyhow!("--controller: {e}"))?;
     let arm = SimulatedArm::new(SimOptions {
         seed: args.seed,
-        pacing: Pacing::WallClock,
+        pacing: if args.wall_clock_plant {
+            Pacing::WallClock
+        } else {
+            Pacing::FollowsLoop
+        },
         faults: args.inject.clone(),
         ..SimOptions::default()
     });

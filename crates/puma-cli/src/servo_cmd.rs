@@ -31,6 +31,11 @@ pub struct ArmArgs {
     /// Pace the loop to the wall clock (SCHED_FIFO and memory locking are requested).
     #[arg(long)]
     pub realtime: bool,
+    /// With --realtime: let the simulated arm follow the wall clock even through host stalls
+    /// (the arm moves on uncontrolled while the loop is stalled, and the watchdog guards it, as
+    /// with real I/O). By default the simulated plant waits for the loop's ticks.
+    #[arg(long, requires = "realtime")]
+    pub wall_clock_plant: bool,
     /// The watchdog trips after the loop has missed its deadlines for this long in a row (ms).
     #[arg(long, default_value_t = 20.0)]
     pub watchdog_ms: f64,
@@ -57,8 +62,10 @@ fn start(model: &Model, args: &ArmArgs) -> anyhow::Result<ServoLoop<SimulatedArm
     }
     let arm = SimulatedArm::new(SimOptions {
         seed: args.seed,
-        pacing: if args.realtime {
+        pacing: if args.wall_clock_plant {
             Pacing::WallClock
+        } else if args.realtime {
+            Pacing::FollowsLoop
         } else {
             Pacing::AsFastAsPossible
         },

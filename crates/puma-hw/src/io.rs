@@ -89,6 +89,12 @@ pub trait CycleClock {
     fn wall_instant(&self, _deadline_ns: u64) -> Option<std::time::Instant> {
         None
     }
+    /// Whether the arm waits for the loop (a simulation advanced tick by tick): then a late
+    /// tick is no hazard to the arm, deadlines are not skipped and the watchdog does not apply.
+    /// A real arm goes on moving whatever the loop does: `false`.
+    fn plant_waits_for_loop(&self) -> bool {
+        false
+    }
 }
 
 /// The longest stretch before a deadline that [`sleep_until`] spins instead of sleeping: the

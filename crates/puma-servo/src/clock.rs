@@ -100,7 +100,7 @@ impl TickClock {
         // After a stall of more than a period, skip the deadlines that passed (counting them as
         // misses) instead of running the ticks back to back: the controller uses the measured
         // period, and a burst of catch-up ticks helps nobody.
-        if self.realtime {
+        if self.realtime && !arm.plant_waits_for_loop() {
             if let Some(wall) = arm.wall_instant(self.deadline_ns) {
                 let now = Instant::now();
                 if now > wall + Duration::from_nanos(self.period_ns) {

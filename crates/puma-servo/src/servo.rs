@@ -378,7 +378,13 @@ impl<A: ArmIo + CycleClock> ServoLoop<A> {
             setpoint: &self.setpoints.setpoint,
             tau_applied: &self.actuation.tau,
             encoder_fault,
-            consecutive_misses: self.clock.stats.consecutive_misses,
+            // An arm that waits for the loop cannot run away from it: the watchdog guards arms
+            // that do not.
+            consecutive_misses: if self.arm.plant_waits_for_loop() {
+                0
+            } else {
+                self.clock.stats.consecutive_misses
+            },
             calibrating: self.calibration.is_some(),
             stop_deadline_s: match self.state {
                 ServoState::Stopping => self.setpoints.stop_deadline_s,

@@ -151,3 +151,82 @@ fn consecutive_late_ticks_trip_the_watchdog() {
         other => panic!("{other:?}"),
     }
 }
+
+/// The simulated arm with one host stall of 40 ms in the middle of a run.
+struct StallOnce(SimulatedArm, Option<u64>);
+
+impl ArmIo for StallOnce {
+    fn read_inputs(&mut self) -> Result<RawInputs, IoError> {
+        self.0.read_inputs()
+    }
+    fn write_outputs(&mut self, o: &RawOutputs) -> Result<(), IoError> {
+        self.0.write_outputs(o)
+    }
+}
+
+impl CycleClock for StallOnce {
+    fn now_ns(&self) -> u64 {
+        self.0.now_ns()
+    }
+    fn wait_until(&mut self, deadline_ns: u64) {
+        if self.1.is_some_and(|at| deadline_ns >= at) {
+            self.1 = None;
+            std::thread::sleep(std::time::Duration::from_millis(40));
+        }
+        self.0.wait_until(deadline_ns);
+    }
+    fn wall_instant(&self, deadline_ns: u64) -> Option<std::time::Instant> {
+        self.0.wall_instant(deadline_ns)
+    }
+    fn plant_waits_for_loop(&self) -> bool {
+        self.0.plant_waits_for_loop()
+    }
+}
+
+#[test]
+fn a_host_stall_delays_a_simulated_arm_that_waits_for_the_loop_and_trips_the_watchdog_otherwise() {
+    for pacing in [puma_sim::Pacing::FollowsLoop, puma_sim::Pacing::WallClock] {
+        let mut s = puma_servo::ServoLoop::new(
+            StallOnce(sim(34, &[]), None),
+            puma_model::Model::puma560(),
+            &puma_hw::IoConfig::puma560(),
+            Box::new(TestPd),
+            ServoConfig {
+                realtime: true,
+                ..ServoConfig::default()
+            },
+        )
+        .unwrap();
+        // Calibrated as fast as possible; then paced, with a stall 0.1 s in.
+        s.calibrate(Default::default()).unwrap();
+        let t0 = s.arm().now_ns();
+        s.arm_mut().0.set_pacing(pacing);
+        s.arm_mut().1 = Some(t0 + 100_000_000);
+        s.run_ticks(300);
+        let elapsed_ns = s.arm().now_ns() - t0;
+        match pacing {
+            puma_sim::Pacing::FollowsLoop => {
+                assert_eq!(s.state(), ServoState::Holding);
+                // Every tick one period of the plant, the stall included.
+                assert_eq!(elapsed_ns, 300 * 1_000_000);
+                assert!(s.arm().0.stalls_absorbed().0 >= 1);
+                assert_eq!(s.timing().skipped_deadlines, 0);
+            }
+            _ => {
+                assert!(
+                    matches!(
+                        s.state(),
+                        ServoState::Stopping
+                            | ServoState::Fault {
+                                reason: FaultReason::Watchdog { .. }
+                            }
+                    ),
+                    "{:?}",
+                    s.state()
+                );
+                assert!(s.timing().skipped_deadlines >= 20);
+                assert!(elapsed_ns >= 320 * 1_000_000);
+            }
+        }
+    }
+}

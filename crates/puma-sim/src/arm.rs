@@ -19,7 +19,13 @@ use crate::plant::{Drive, Plant, PlantState};
 pub enum Pacing {
     /// As fast as the computer allows (experiments, tests).
     AsFastAsPossible,
-    /// Simulated time follows the wall clock (a stand-in for the real arm).
+    /// Simulated time follows the wall clock, tick by tick, but the plant waits for the loop:
+    /// a host stall longer than a period delays the simulation (the schedule moves on from the
+    /// stall) instead of letting the arm run uncontrolled through it. What a real arm's
+    /// controller sees on a real-time kernel; the default of the `--realtime` commands.
+    FollowsLoop,
+    /// Simulated time is the wall clock: a stall of the host is a stall of the controller while
+    /// the arm goes on moving (`--wall-clock-plant`, to study what a stall does to the arm).
     WallClock,
 }
 
@@ -91,6 +97,9 @@ pub struct SimulatedArm {
     faults: Vec<(FaultSpec, bool)>,
     pacing: Pacing,
     wall_start: Instant,
+    /// Stalls the plant waited through ([`Pacing::FollowsLoop`]), and their total length (ns).
+    stalls_absorbed: u64,
+    stall_absorbed_ns: u64,
     time_ns: u64,
     substep_ns: u64,
     /// The deadline of the previous `wait_until` (its spacing is the loop's period).
@@ -166,6 +175,8 @@ impl SimulatedArm {
             faults: options.faults.iter().map(|f| (*f, false)).collect(),
             pacing: options.pacing,
             wall_start: Instant::now(),
+            stalls_absorbed: 0,
+            stall_absorbed_ns: 0,
             time_ns: 0,
             substep_ns,
             last_deadline_ns: 0,
@@ -250,6 +261,35 @@ impl SimulatedArm {
             Some(raw) => raw,
             None => self.raw_of_counts(joint, self.true_counts(joint)),
         }
+    }
+
+    /// Changes the pacing from now on (e.g. calibrate as fast as possible, then run paced),
+    /// with the wall clock taken to be at the current simulated time.
+    pub fn set_pacing(&mut self, pacing: Pacing) {
+        self.pacing = pacing;
+        self.wall_start = Instant::now() - Duration::from_nanos(self.time_ns);
+    }
+
+    /// Host stalls the plant waited through with [`Pacing::FollowsLoop`]: how many, and their
+    /// total length (s).
+    pub fn stalls_absorbed(&self) -> (u64, f64) {
+        (self.stalls_absorbed, self.stall_absorbed_ns as f64 * 1e-9)
+    }
+
+    /// Injects a fault now (at the current simulated time), as `--inject` would have at this
+    /// time: for tests that need a fault at a moment they only know while running.
+    pub fn inject_now(&mut self, kind: FaultKind, joint: Option<usize>) {
+        let spec = FaultSpec {
+            kind,
+            joint: if kind.per_joint() {
+                Some(joint.unwrap_or(1))
+            } else {
+                None
+            },
+            at_s: self.plant.state().time_s,
+        };
+        self.faults.push((spec, false));
+        self.apply_due_faults();
     }
 
     fn apply_due_faults(&mut self) {
@@ -402,16 +442,32 @@ impl CycleClock for SimulatedArm {
         let period_ns = deadline_ns.saturating_sub(self.last_deadline_ns);
         self.last_deadline_ns = deadline_ns;
         self.integrate_to(deadline_ns);
-        if let Some(target) = self.wall_instant(deadline_ns) {
+        if let Some(mut target) = self.wall_instant(deadline_ns) {
+            let now = Instant::now();
+            if self.pacing == Pacing::FollowsLoop && now > target + Duration::from_nanos(period_ns)
+            {
+                // A stall: the plant waited with the loop; the schedule goes on from here.
+                let behind = now - target;
+                self.wall_start += behind;
+                self.stalls_absorbed += 1;
+                self.stall_absorbed_ns += behind.as_nanos() as u64;
+                target = now;
+            }
             // Spin at most a fifth of the period (150 us at 1 kHz, 20 us at 10 kHz).
             let spin = puma_hw::io::SPIN_MARGIN.min(Duration::from_nanos(period_ns / 5));
             puma_hw::sleep_until(target, spin);
         }
     }
 
+    fn plant_waits_for_loop(&self) -> bool {
+        self.pacing != Pacing::WallClock
+    }
+
     fn wall_instant(&self, deadline_ns: u64) -> Option<Instant> {
         match self.pacing {
-            Pacing::WallClock => Some(self.wall_start + Duration::from_nanos(deadline_ns)),
+            Pacing::WallClock | Pacing::FollowsLoop => {
+                Some(self.wall_start + Duration::from_nanos(deadline_ns))
+            }
             Pacing::AsFastAsPossible => None,
         }
     }
