@@ -245,6 +245,7 @@ fn sim_step_ns(effort: Effort) -> f64 {
             amplifier_on: [true; 6],
             brakes_applied: false,
             external_torque_nm: [0.0; 6],
+            obstacle_nm: [0.0; 6],
         }
     };
     for batch in 0..effort.batches + 1 {

@@ -112,12 +112,51 @@ pub fn calibrated_loop(
     Ok(servo)
 }
 
+/// Longest the loop follows the arm after a fault before the run ends regardless (s).
+const SETTLE_TIMEOUT_S: f64 = 15.0;
+
+/// Prints what became of the arm after a fault: per joint, stopping time and distance.
+fn print_fault_record(record: &puma_servo::FaultRecord) {
+    println!(
+        "after the fault ({} at t = {:.3} s, {}): {}",
+        record.reason.name(),
+        record.t_s,
+        if record.at_rest {
+            "followed until at rest"
+        } else {
+            "not at rest before the timeout"
+        },
+        record.violations.names().collect::<Vec<_>>().join(", ")
+    );
+    println!(
+        "stopping time     [s]: {}",
+        record
+            .stopping_time_s
+            .iter()
+            .map(|v| format!("{v:8.3}"))
+            .collect::<Vec<_>>()
+            .join(" ")
+    );
+    println!(
+        "stopping distance [deg]: {}",
+        record
+            .stopping_distance_rad
+            .iter()
+            .map(|v| format!("{:8.3}", v.to_degrees()))
+            .collect::<Vec<_>>()
+            .join(" ")
+    );
+}
+
 /// Prints the outcome and returns whether the run ended without a fault.
 fn finish(
-    servo: ServoLoop<SimulatedArm>,
+    mut servo: ServoLoop<SimulatedArm>,
     args: &ArmArgs,
     extra: serde_json::Value,
 ) -> anyhow::Result<bool> {
+    // After a fault the loop keeps reading and logging until the arm is at rest.
+    servo.run_until_settled(SETTLE_TIMEOUT_S);
+    let record = servo.last_fault().copied();
     let state = servo.state();
     let status = servo.status();
     let rate = args.rate;
@@ -138,6 +177,7 @@ fn finish(
             "controller": status.controller,
             "timing": timing,
             "log": log,
+            "last_fault": record,
         });
         if let (Some(v), Some(extra)) = (v.as_object_mut(), extra.as_object()) {
             for (k, x) in extra {
@@ -173,6 +213,9 @@ fn finish(
             timing.ticks, timing.rate_hz, timing.deadline_misses, timing.lateness_p50_us,
             timing.lateness_p99_us, timing.lateness_max_us, timing.compute_p99_us
         );
+        if let Some(r) = &record {
+            print_fault_record(r);
+        }
         if let Some(p) = &log.mcap {
             println!(
                 "log: {} ({} records, {} dropped)",
@@ -326,6 +369,9 @@ pub fn servo_stats(
         done += chunk;
         handle.collect_garbage();
     }
+    // After a fault the loop keeps reading and logging until the arm is at rest.
+    servo.run_until_settled(SETTLE_TIMEOUT_S);
+    let record = servo.last_fault().copied();
     let state = servo.state();
     let rate = args.rate;
     let status = servo.status();
@@ -356,6 +402,7 @@ pub fn servo_stats(
                 "motion": motion,
                 "state": state.name(),
                 "log_dropped": log.dropped,
+                "last_fault": record,
             })
         );
     } else {
@@ -375,6 +422,9 @@ pub fn servo_stats(
         );
         if let Some(f) = fault {
             println!("fault: {} ({f})", f.name());
+        }
+        if let Some(r) = &record {
+            print_fault_record(r);
         }
     }
     Ok(ok)

@@ -101,6 +101,8 @@ impl ServoThread {
                     status_in.write(servo.status());
                     servo.wait_next_tick();
                 }
+                // After a fault, follow the arm to rest before the log closes.
+                servo.run_until_settled(SHUTDOWN_STOP_WAIT_S);
                 let last_status = servo.status();
                 status_in.write(last_status);
                 let rate_hz = 1.0 / servo.period_s();

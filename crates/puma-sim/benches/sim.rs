@@ -85,6 +85,7 @@ fn bench(c: &mut Criterion) {
         amplifier_on: [true; 6],
         brakes_applied: false,
         external_torque_nm: [0.0; 6],
+        obstacle_nm: [0.0; 6],
     };
     c.bench_function("plant_substep", |b| {
         b.iter(|| {

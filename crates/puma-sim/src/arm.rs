@@ -77,6 +77,7 @@ struct JointIo {
     index_missing: bool,
     amp_fault: bool,
     pot_open: bool,
+    /// Torque an obstacle resists the joint's motion with (N m).
     collision_torque_nm: f64,
     collision_until_s: f64,
 }
@@ -316,11 +317,8 @@ impl SimulatedArm {
                     self.power_on = false;
                 }
                 FaultKind::Collision => {
-                    let v = self.plant.state().qd[i];
-                    let magnitude = self.config.collision_torque_fraction
+                    self.joints[i].collision_torque_nm = self.config.collision_torque_fraction
                         * self.conversion.max_joint_torque_nm[i];
-                    self.joints[i].collision_torque_nm =
-                        if v > 0.0 { -magnitude } else { magnitude };
                     self.joints[i].collision_until_s = t + self.config.collision_duration_s;
                 }
             }
@@ -336,13 +334,17 @@ impl SimulatedArm {
             amplifier_on: [false; N_JOINTS],
             brakes_applied: !(self.brakes_released && self.power_on),
             external_torque_nm: [0.0; N_JOINTS],
+            obstacle_nm: [0.0; N_JOINTS],
         };
         for i in 0..N_JOINTS {
             let j = &self.joints[i];
             drive.current_command_a[i] = self.conversion.dac_to_amps(i, j.dac_code);
             drive.amplifier_on[i] = self.amplifiers_enabled && self.power_on && !j.amp_fault;
             if t < j.collision_until_s {
-                drive.external_torque_nm[i] = j.collision_torque_nm;
+                // An obstacle resists the link's motion and holds it up to its torque; it never
+                // drives the link back (a constant torque would fling a brakeless wrist once
+                // the amplifiers are off).
+                drive.obstacle_nm[i] = j.collision_torque_nm;
             }
         }
         self.plant.step(&drive);

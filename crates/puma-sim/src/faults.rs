@@ -23,7 +23,8 @@ pub enum FaultKind {
     PowerLoss,
     /// `estop`: an emergency-stop button is pressed (which also drops arm power).
     Estop,
-    /// `collision`: an external torque on the joint's link, opposing its motion.
+    /// `collision`: an obstacle against the joint's link: an external torque resisting its
+    /// motion (never driving it back), for a limited time.
     Collision,
     /// `index-missing`: the joint's encoder index channel is dead (no pulses are latched).
     IndexMissing,

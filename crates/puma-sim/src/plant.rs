@@ -52,8 +52,11 @@ pub struct Drive {
     pub amplifier_on: [bool; N_JOINTS],
     /// Brakes applied (joints without brakes ignore it).
     pub brakes_applied: bool,
-    /// External torque on each joint (N m), e.g. a collision.
+    /// External torque on each joint (N m).
     pub external_torque_nm: [f64; N_JOINTS],
+    /// An obstacle against each joint (N m): it resists the joint's motion with this torque
+    /// and holds it still up to it, like a brake (a collision; never drives the joint back).
+    pub obstacle_nm: [f64; N_JOINTS],
 }
 
 /// Per-joint constants of the plant, from the three configuration files.
@@ -273,15 +276,21 @@ impl Plant {
         let brake = |i: usize| drive.brakes_applied && self.joints[i].has_brake;
         let levels = |i: usize| {
             let j = &self.joints[i];
+            let o = drive.obstacle_nm[i];
             if brake(i) {
                 (
-                    j.static_pos + self.config.brake_static_nm,
-                    j.static_neg - self.config.brake_static_nm,
-                    j.coulomb_pos + self.config.brake_sliding_nm,
-                    j.coulomb_neg - self.config.brake_sliding_nm,
+                    j.static_pos + self.config.brake_static_nm + o,
+                    j.static_neg - self.config.brake_static_nm - o,
+                    j.coulomb_pos + self.config.brake_sliding_nm + o,
+                    j.coulomb_neg - self.config.brake_sliding_nm - o,
                 )
             } else {
-                (j.static_pos, j.static_neg, j.coulomb_pos, j.coulomb_neg)
+                (
+                    j.static_pos + o,
+                    j.static_neg - o,
+                    j.coulomb_pos + o,
+                    j.coulomb_neg - o,
+                )
             }
         };
 

@@ -27,6 +27,7 @@ fn idle_drive() -> Drive {
         amplifier_on: [false; N_JOINTS],
         brakes_applied: false,
         external_torque_nm: [0.0; N_JOINTS],
+        obstacle_nm: [0.0; N_JOINTS],
     }
 }
 
@@ -337,6 +338,25 @@ fn collision_pushes_against_the_motion() {
     run_for(&mut hit, &out, 0.4);
     assert!(free.plant().state().qd[0] > 0.1);
     assert!(hit.plant().state().qd[0] < free.plant().state().qd[0] - 0.05);
+}
+
+/// An obstacle stops the link but never drives it back: a wrist joint (no brake) with the
+/// amplifiers off, hit while coasting, comes to rest instead of being flung the other way.
+#[test]
+fn a_collision_resists_motion_and_never_drives_the_joint_back() {
+    let mut hit = arm_with(&["collision:6@0.2"]);
+    let out = moving_outputs(&hit, 5, 0.5);
+    run_for(&mut hit, &out, 0.2);
+    let q_hit = hit.true_q()[5];
+    let v_hit = hit.plant().state().qd[5];
+    assert!(v_hit > 0.1 && v_hit < 2.0, "joint 6 moving at {v_hit}");
+    // Amplifiers off from the hit on: only the obstacle, friction and gravity act.
+    run_for(&mut hit, &RawOutputs::SAFE, 0.4);
+    let qd = hit.plant().state().qd[5];
+    assert!(qd.abs() < 0.05, "joint 6 at {qd} rad/s after the hit");
+    // It stopped short ahead of where it was hit, not behind it.
+    let q = hit.true_q()[5];
+    assert!(q >= q_hit - 1e-3, "driven back from {q_hit} to {q}");
 }
 
 #[test]

@@ -114,6 +114,7 @@ impl Rig {
             amplifier_on: [true; 6],
             brakes_applied: self.brakes,
             external_torque_nm: self.external_nm,
+            obstacle_nm: [0.0; 6],
         };
         for _ in 0..self.substeps {
             self.plant.step(&drive);
