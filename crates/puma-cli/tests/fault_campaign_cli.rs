@@ -49,8 +49,18 @@ fn run_with_limit(args: &[&str], limit: Duration, what: &str) -> (i32, String) {
 fn last_row(csv: &Path) -> (Vec<String>, Vec<String>) {
     let text = std::fs::read_to_string(csv).unwrap_or_else(|e| panic!("{}: {e}", csv.display()));
     let mut lines = text.lines();
-    let header = lines.next().unwrap().split(',').map(str::to_string).collect();
-    let last = lines.last().unwrap().split(',').map(str::to_string).collect();
+    let header = lines
+        .next()
+        .unwrap()
+        .split(',')
+        .map(str::to_string)
+        .collect();
+    let last = lines
+        .last()
+        .unwrap()
+        .split(',')
+        .map(str::to_string)
+        .collect();
     (header, last)
 }
 
@@ -128,7 +138,10 @@ fn every_fault_through_the_command_line_ends_named_with_the_arm_at_rest_in_the_l
                 let col = header.iter().position(|h| *h == format!("qd{j}")).unwrap();
                 let qd: f64 = last[col].parse().unwrap();
                 if expected != "-" {
-                    assert!(qd.abs() < 0.01, "{what}: joint {j} at {qd} rad/s in the last row");
+                    assert!(
+                        qd.abs() < 0.01,
+                        "{what}: joint {j} at {qd} rad/s in the last row"
+                    );
                 }
             }
             let _ = std::fs::remove_dir_all(&dir);

@@ -8,6 +8,8 @@
 //! The summary is printed (`cargo test -p puma-servo --test fault_campaign -- --nocapture`);
 //! the README's table comes from it.
 
+#![allow(clippy::needless_range_loop)]
+
 mod common;
 
 use common::sim;

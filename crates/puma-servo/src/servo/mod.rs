@@ -16,10 +16,9 @@ use std::time::Instant;
 use puma_control::{ControlInput, Controller};
 use puma_hw::{
     ArmIo, CalibrationError, CalibrationOptions, CalibrationReport, CalibrationStep, Calibrator,
-    Conversion, CycleClock, HwFault, IoConfig, RawInputs, RawOutputs, N_JOINTS,
+    Conversion, CycleClock, IoConfig, RawInputs, RawOutputs, N_JOINTS,
 };
 use puma_model::{JointVector, Model};
-use puma_traj::Setpoint;
 use serde::Serialize;
 
 use crate::actuation::Actuation;
@@ -30,11 +29,15 @@ use crate::config::ServoConfig;
 use crate::figures::{MotionStats, MotionTick};
 use crate::log::{log_ring, LogDrain, LogProducer, LogSummary, TickRecord};
 use crate::measure::Measurement;
-use crate::safety::{exceeds, FaultReason, SafetyLimits, ViolationSet};
+use crate::safety::{FaultReason, SafetyLimits, ViolationSet};
 use crate::setpoint::{SetpointEvent, SetpointGenerator};
 use crate::state::{Rejection, ServoState, StopCause};
 use crate::stats::TimingStats;
-use crate::supervisor::{Findings, Observation, Phase, Supervisor, Verdict};
+use crate::supervisor::{Observation, Supervisor};
+
+mod calibration;
+mod commands;
+mod reaction;
 
 /// A snapshot of the loop.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -532,238 +535,10 @@ impl<A: ArmIo + CycleClock> ServoLoop<A> {
         None
     }
 
-    /// One tick of the calibration: its servo's setpoint in coarse angles becomes the loop's,
-    /// its coarse angles the measurement, and its torque the request the supervisor checks.
-    fn advance_calibration(&mut self, inputs: &RawInputs) -> Option<JointVector> {
-        let run = self.calibration.as_mut()?;
-        let bank = self.measurement.encoders()?;
-        let model = &self.model;
-        let gravity = |q: &[f64; N_JOINTS]| -> [f64; N_JOINTS] {
-            model.gravity(&JointVector::from(*q)).into()
-        };
-        match run.calibrator.tick(inputs, bank, Some(&gravity)) {
-            Ok(step) => {
-                self.measurement.set_coarse(&step.coarse_q_rad);
-                self.setpoints.setpoint = Setpoint {
-                    q: JointVector::from(step.target_q_rad),
-                    qd: JointVector::from(step.target_qd_rad_s),
-                    qdd: JointVector::from(step.target_qdd_rad_s2),
-                };
-                let torque = JointVector::from(step.torque_nm);
-                let stopped = run.calibrator.is_stopped();
-                run.step = Some(step);
-                if stopped {
-                    // A stop for a fault: done once the ramps and the arm are at rest.
-                    let ramps_at_rest = step.target_qd_rad_s.iter().all(|v| *v == 0.0);
-                    if ramps_at_rest && self.measurement.qd.amax() < 0.02 {
-                        let reason = self.setpoints.stop_fault.unwrap_or(FaultReason::IoFailure);
-                        self.end_calibration(Err(calibration_error(&reason)));
-                        self.state = ServoState::Fault { reason };
-                        return None;
-                    }
-                } else if step.finished {
-                    self.finish_calibration(inputs);
-                    return None;
-                }
-                Some(torque)
-            }
-            // The supervisor finds the input lines itself, in this tick, and reacts.
-            Err(
-                CalibrationError::EmergencyStop
-                | CalibrationError::ArmPowerOff
-                | CalibrationError::Fault(HwFault::AmplifierFault { .. }),
-            ) => run.step.map(|s| JointVector::from(s.torque_nm)),
-            Err(e) => {
-                // The run cannot go on (timeout): switch the arm off at once.
-                self.end_calibration(Err(e));
-                self.state = ServoState::PoweredOff;
-                None
-            }
-        }
-    }
-
-    /// The calibration's last tick: the offsets are adopted and the arm held where it is.
-    fn finish_calibration(&mut self, inputs: &RawInputs) {
-        let Some(run) = self.calibration.take() else {
-            return;
-        };
-        let bank = self
-            .measurement
-            .encoders()
-            .cloned()
-            .expect("a calibration has read the counters");
-        let report = run.calibrator.into_report(&bank);
-        match report.offsets() {
-            Some(offsets) => {
-                self.measurement.set_calibrated(offsets);
-                self.calibration_trusted = true;
-                self.resume_holding(inputs);
-            }
-            None => self.state = ServoState::PoweredOff,
-        }
-        self.deliver_calibration(run.by_command, Ok(report));
-    }
-
-    /// Drops the run and hands its outcome to whoever asked.
-    fn end_calibration(&mut self, outcome: CalibrationOutcome) {
-        if let Some(run) = self.calibration.take() {
-            self.deliver_calibration(run.by_command, outcome);
-        }
-    }
-
-    fn deliver_calibration(&mut self, by_command: bool, outcome: CalibrationOutcome) {
-        if by_command {
-            self.port.report_calibration(outcome);
-        } else {
-            self.calibration_outcome = Some(outcome);
-        }
-    }
-
-    fn start_calibration(
-        &mut self,
-        options: CalibrationOptions,
-        by_command: bool,
-        inputs: Option<&RawInputs>,
-    ) {
-        match self.state {
-            ServoState::PoweredOff => {}
-            ServoState::Fault { .. } | ServoState::EmergencyStop => {
-                return self.port.reject(Rejection::InFault)
-            }
-            ServoState::Calibrating => {
-                return self.port.reject(Rejection::Busy {
-                    state: self.state.name(),
-                })
-            }
-            _ => return self.port.reject(Rejection::AlreadyCalibrated),
-        }
-        let options = CalibrationOptions {
-            period_s: self.period_s(),
-            ..options
-        };
-        let l = self.supervisor.limits();
-        self.calibration = Some(CalibrationRun {
-            calibrator: Calibrator::new(&self.conversion, options, l.lower_rad, l.upper_rad),
-            by_command,
-            step: None,
-        });
-        self.actuation.reset();
-        if let Some(inputs) = inputs {
-            self.supervisor.restart(inputs);
-        }
-        self.state = ServoState::Calibrating;
-    }
-
     fn retire_trajectory(&mut self) {
         if let Some(t) = self.setpoints.trajectory.take() {
             self.port.retire(Retired::Trajectory(t));
         }
-    }
-
-    fn handle_command(&mut self, command: Command, inputs: Option<&RawInputs>) {
-        self.port.handled += 1;
-        let in_fault = self.state.is_fault();
-        let uncalibrated = matches!(self.state, ServoState::PoweredOff | ServoState::Calibrating);
-        match command {
-            Command::Move(trajectory) => {
-                if in_fault {
-                    return self.port.reject(Rejection::InFault);
-                }
-                if uncalibrated {
-                    return self.port.reject(Rejection::NotCalibrated);
-                }
-                if self.state == ServoState::Stopping {
-                    return self.port.reject(Rejection::InFault);
-                }
-                if self.state == ServoState::Streaming {
-                    return self.port.reject(Rejection::Busy {
-                        state: self.state.name(),
-                    });
-                }
-                let start = trajectory.sample(0.0).q;
-                for i in 0..N_JOINTS {
-                    let d = (start[i] - self.setpoints.setpoint.q[i]).abs();
-                    if exceeds(d, 1e-3) {
-                        return self.port.reject(Rejection::TrajectoryStartMismatch {
-                            joint: i + 1,
-                            distance_rad: d,
-                        });
-                    }
-                }
-                let count = self.port.heartbeat.count();
-                if let Some(old) = self.setpoints.start_trajectory(trajectory, count) {
-                    self.port.retire(Retired::Trajectory(old));
-                }
-                if self.state == ServoState::Moving {
-                    self.end_motion(Some(StopCause::Requested));
-                }
-                self.state = ServoState::Moving;
-                self.start_motion();
-            }
-            Command::Hold | Command::Stop => {
-                let is_hold = matches!(command, Command::Hold);
-                if is_hold && in_fault {
-                    return self.port.reject(Rejection::InFault);
-                }
-                if is_hold && uncalibrated {
-                    return self.port.reject(Rejection::NotCalibrated);
-                }
-                if matches!(self.state, ServoState::Moving | ServoState::Streaming) {
-                    self.pending_stop_cause = Some(StopCause::Requested);
-                    self.begin_stop(None, self.clock.now_s());
-                }
-            }
-            Command::Calibrate(options) => self.start_calibration(*options, true, inputs),
-            Command::StartStream => match self.state {
-                ServoState::Holding => {
-                    self.setpoints
-                        .start_stream(self.port.stream.read().sequence);
-                    self.state = ServoState::Streaming;
-                    self.start_motion();
-                }
-                ServoState::Streaming => {}
-                ServoState::Fault { .. } | ServoState::EmergencyStop => {
-                    self.port.reject(Rejection::InFault)
-                }
-                ServoState::PoweredOff | ServoState::Calibrating => {
-                    self.port.reject(Rejection::NotCalibrated)
-                }
-                ServoState::Moving | ServoState::Stopping => self.port.reject(Rejection::Busy {
-                    state: self.state.name(),
-                }),
-            },
-            Command::SetController(controller) => {
-                let old = self.actuation.switch(controller);
-                self.port.retire(Retired::Controller(old));
-            }
-            Command::Reset => {
-                if !in_fault {
-                    return self.port.reject(Rejection::NothingToReset);
-                }
-                let allowed = inputs.is_some_and(|i| i.arm_power_on && !i.estop_pressed);
-                if !allowed {
-                    return self.port.reject(Rejection::CannotReset);
-                }
-                self.aftermath.close_for_reset();
-                if self.calibration_trusted && self.measurement.calibrated() {
-                    if let Some(inputs) = inputs {
-                        self.resume_holding(inputs);
-                    }
-                } else {
-                    self.measurement.forget_calibration();
-                    self.calibration_trusted = false;
-                    self.state = ServoState::PoweredOff;
-                }
-            }
-        }
-    }
-
-    fn resume_holding(&mut self, inputs: &RawInputs) {
-        self.retire_trajectory();
-        self.setpoints.hold_at(self.measurement.q);
-        self.actuation.reset();
-        self.supervisor.restart(inputs);
-        self.state = ServoState::Holding;
     }
 
     /// Starts a controlled stop (for a fault if `reason` is set).
@@ -776,76 +551,6 @@ impl<A: ArmIo + CycleClock> ServoLoop<A> {
         self.setpoints
             .begin_stop(now, moving, reason, self.supervisor.limits());
         self.state = ServoState::Stopping;
-    }
-
-    /// The supervisor's reaction to this tick's findings, applied.
-    fn react(&mut self, findings: &Findings, now: f64) {
-        if findings.iter().any(|r| !r.keeps_calibration()) {
-            self.calibration_trusted = false;
-        }
-        let phase = match self.state {
-            s if !s.drives_arm() => Phase::NotDriving,
-            ServoState::Stopping => Phase::Stopping {
-                fault: self.setpoints.stop_fault,
-            },
-            _ => Phase::Driving,
-        };
-        match Supervisor::decide(phase, findings) {
-            Verdict::Continue => {}
-            Verdict::EmergencyStop => {
-                if matches!(
-                    self.state,
-                    ServoState::Fault { .. } | ServoState::EmergencyStop
-                ) {
-                    return;
-                }
-                self.begin_record(FaultReason::EmergencyStop, now);
-                self.abandon_calibration(FaultReason::EmergencyStop);
-                self.retire_trajectory();
-                self.state = ServoState::EmergencyStop;
-            }
-            Verdict::Brake(reason) => self.enter_fault(reason, now),
-            Verdict::ControlledStop(reason) => {
-                self.begin_record(reason, now);
-                if self.state == ServoState::Stopping {
-                    // A requested stop becomes a stop for the fault, at its own deceleration.
-                    self.setpoints.stop_fault = Some(reason);
-                } else {
-                    self.begin_stop(Some(reason), now);
-                }
-            }
-        }
-    }
-
-    /// Amplifiers off and brakes on from this tick, for `reason`.
-    fn enter_fault(&mut self, reason: FaultReason, now: f64) {
-        if self.state.is_fault() {
-            return;
-        }
-        if !reason.keeps_calibration() {
-            self.calibration_trusted = false;
-        }
-        self.begin_record(reason, now);
-        self.abandon_calibration(reason);
-        self.retire_trajectory();
-        self.state = ServoState::Fault { reason };
-    }
-
-    fn begin_record(&mut self, reason: FaultReason, now: f64) {
-        self.aftermath.begin(
-            reason,
-            now,
-            self.state.name(),
-            &self.measurement.q,
-            &self.measurement.qd,
-        );
-    }
-
-    /// A calibration under way ends with the fault.
-    fn abandon_calibration(&mut self, reason: FaultReason) {
-        if self.calibration.is_some() {
-            self.end_calibration(Err(calibration_error(&reason)));
-        }
     }
 
     fn start_motion(&mut self) {
@@ -934,29 +639,5 @@ impl<A: ArmIo + CycleClock> ServoLoop<A> {
         drop(log);
         let summary = drain.finish()?;
         Ok((arm, summary, clock.stats))
-    }
-}
-
-/// What a calibration ended by the supervisor reports.
-fn calibration_error(reason: &FaultReason) -> CalibrationError {
-    match *reason {
-        FaultReason::EmergencyStop => CalibrationError::EmergencyStop,
-        FaultReason::ArmPowerLost => CalibrationError::ArmPowerOff,
-        FaultReason::AmplifierFault { joint } => {
-            CalibrationError::Fault(HwFault::AmplifierFault { joint })
-        }
-        FaultReason::EncoderJump {
-            joint,
-            delta_counts,
-            limit_counts,
-        } => CalibrationError::Fault(HwFault::EncoderJump {
-            joint,
-            delta_counts,
-            limit_counts,
-        }),
-        other => CalibrationError::Supervisor {
-            reason: other.name(),
-            message: other.to_string(),
-        },
     }
 }

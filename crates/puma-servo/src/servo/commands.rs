@@ -1,0 +1,116 @@
+//! Commands taken from the queue, each accepted (and acted on) or refused with its reason.
+
+use puma_hw::{ArmIo, CycleClock, RawInputs, N_JOINTS};
+
+use super::ServoLoop;
+use crate::command::{Command, Retired};
+use crate::safety::exceeds;
+use crate::state::{Rejection, ServoState, StopCause};
+
+impl<A: ArmIo + CycleClock> ServoLoop<A> {
+    pub(super) fn handle_command(&mut self, command: Command, inputs: Option<&RawInputs>) {
+        self.port.handled += 1;
+        let in_fault = self.state.is_fault();
+        let uncalibrated = matches!(self.state, ServoState::PoweredOff | ServoState::Calibrating);
+        match command {
+            Command::Move(trajectory) => {
+                if in_fault {
+                    return self.port.reject(Rejection::InFault);
+                }
+                if uncalibrated {
+                    return self.port.reject(Rejection::NotCalibrated);
+                }
+                if self.state == ServoState::Stopping {
+                    return self.port.reject(Rejection::InFault);
+                }
+                if self.state == ServoState::Streaming {
+                    return self.port.reject(Rejection::Busy {
+                        state: self.state.name(),
+                    });
+                }
+                let start = trajectory.sample(0.0).q;
+                for i in 0..N_JOINTS {
+                    let d = (start[i] - self.setpoints.setpoint.q[i]).abs();
+                    if exceeds(d, 1e-3) {
+                        return self.port.reject(Rejection::TrajectoryStartMismatch {
+                            joint: i + 1,
+                            distance_rad: d,
+                        });
+                    }
+                }
+                let count = self.port.heartbeat.count();
+                if let Some(old) = self.setpoints.start_trajectory(trajectory, count) {
+                    self.port.retire(Retired::Trajectory(old));
+                }
+                if self.state == ServoState::Moving {
+                    self.end_motion(Some(StopCause::Requested));
+                }
+                self.state = ServoState::Moving;
+                self.start_motion();
+            }
+            Command::Hold | Command::Stop => {
+                let is_hold = matches!(command, Command::Hold);
+                if is_hold && in_fault {
+                    return self.port.reject(Rejection::InFault);
+                }
+                if is_hold && uncalibrated {
+                    return self.port.reject(Rejection::NotCalibrated);
+                }
+                if matches!(self.state, ServoState::Moving | ServoState::Streaming) {
+                    self.pending_stop_cause = Some(StopCause::Requested);
+                    self.begin_stop(None, self.clock.now_s());
+                }
+            }
+            Command::Calibrate(options) => self.start_calibration(*options, true, inputs),
+            Command::StartStream => match self.state {
+                ServoState::Holding => {
+                    self.setpoints
+                        .start_stream(self.port.stream.read().sequence);
+                    self.state = ServoState::Streaming;
+                    self.start_motion();
+                }
+                ServoState::Streaming => {}
+                ServoState::Fault { .. } | ServoState::EmergencyStop => {
+                    self.port.reject(Rejection::InFault)
+                }
+                ServoState::PoweredOff | ServoState::Calibrating => {
+                    self.port.reject(Rejection::NotCalibrated)
+                }
+                ServoState::Moving | ServoState::Stopping => self.port.reject(Rejection::Busy {
+                    state: self.state.name(),
+                }),
+            },
+            Command::SetController(controller) => {
+                let old = self.actuation.switch(controller);
+                self.port.retire(Retired::Controller(old));
+            }
+            Command::Reset => {
+                if !in_fault {
+                    return self.port.reject(Rejection::NothingToReset);
+                }
+                let allowed = inputs.is_some_and(|i| i.arm_power_on && !i.estop_pressed);
+                if !allowed {
+                    return self.port.reject(Rejection::CannotReset);
+                }
+                self.aftermath.close_for_reset();
+                if self.calibration_trusted && self.measurement.calibrated() {
+                    if let Some(inputs) = inputs {
+                        self.resume_holding(inputs);
+                    }
+                } else {
+                    self.measurement.forget_calibration();
+                    self.calibration_trusted = false;
+                    self.state = ServoState::PoweredOff;
+                }
+            }
+        }
+    }
+
+    pub(super) fn resume_holding(&mut self, inputs: &RawInputs) {
+        self.retire_trajectory();
+        self.setpoints.hold_at(self.measurement.q);
+        self.actuation.reset();
+        self.supervisor.restart(inputs);
+        self.state = ServoState::Holding;
+    }
+}
