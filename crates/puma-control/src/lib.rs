@@ -38,6 +38,7 @@ mod integral;
 mod observer;
 mod pd;
 mod switch;
+mod transfer;
 
 pub use computed_torque::{ComputedTorqueFull, ComputedTorquePaper, OuterLoopGains};
 pub use friction::FrictionFeedForward;
@@ -45,6 +46,7 @@ pub use integral::{ComputedTorqueIntegral, IntegralGains};
 pub use observer::ComputedTorqueObserver;
 pub use pd::{Pd, PdGravity};
 pub use switch::{AnyController, ControllerKind, SwitchableController, UnknownController};
+pub use transfer::BumplessTransfer;
 
 use puma_model::{JointVector, Model};
 

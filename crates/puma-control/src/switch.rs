@@ -4,6 +4,7 @@
 use std::fmt;
 use std::str::FromStr;
 
+use crate::transfer::BumplessTransfer;
 use puma_model::{JointVector, Model};
 use thiserror::Error;
 
@@ -216,13 +217,12 @@ pub struct SwitchableController {
     controllers: [AnyController; 6],
     active: ControllerKind,
     pending: Option<ControllerKind>,
-    transfer: JointVector,
-    time_constant_s: f64,
+    transfer: BumplessTransfer,
 }
 
 impl SwitchableController {
     /// Default time constant of the transfer's decay (s).
-    pub const DEFAULT_TIME_CONSTANT_S: f64 = 0.1;
+    pub const DEFAULT_TIME_CONSTANT_S: f64 = BumplessTransfer::DEFAULT_TIME_CONSTANT_S;
 
     /// Every controller with its default (paper) gains, `active` selected.
     pub fn new(active: ControllerKind) -> Self {
@@ -230,8 +230,7 @@ impl SwitchableController {
             controllers: ControllerKind::ALL.map(AnyController::from_kind),
             active,
             pending: None,
-            transfer: JointVector::zeros(),
-            time_constant_s: Self::DEFAULT_TIME_CONSTANT_S,
+            transfer: BumplessTransfer::default(),
         }
     }
 
@@ -250,16 +249,12 @@ impl SwitchableController {
     /// Sets the transfer time constant (s, >= 0; 0 = no transfer). Negative or NaN values are
     /// taken as 0.
     pub fn set_time_constant(&mut self, time_constant_s: f64) {
-        self.time_constant_s = if time_constant_s > 0.0 {
-            time_constant_s
-        } else {
-            0.0
-        };
+        self.transfer.set_time_constant(time_constant_s);
     }
 
     /// The transfer time constant (s).
     pub fn time_constant(&self) -> f64 {
-        self.time_constant_s
+        self.transfer.time_constant()
     }
 
     /// Replaces the held controller of the same kind (e.g. one with other gains).
@@ -301,22 +296,12 @@ impl SwitchableController {
 
     /// The transfer torque currently added to the active controller's output (N m).
     pub fn transfer_torque(&self) -> &JointVector {
-        &self.transfer
+        self.transfer.torque_nm()
     }
 
     /// Drops the transfer torque at once (the next output jumps by it).
     pub fn clear_transfer(&mut self) {
-        self.transfer = JointVector::zeros();
-    }
-
-    fn decay(&self, dt_s: f64) -> f64 {
-        if self.time_constant_s <= 0.0 {
-            0.0
-        } else if dt_s.is_finite() && dt_s > 0.0 {
-            (-dt_s / self.time_constant_s).exp()
-        } else {
-            1.0
-        }
+        self.transfer.clear();
     }
 }
 
@@ -337,22 +322,23 @@ impl Controller for SwitchableController {
         input: &ControlInput,
         torque_limit_nm: &JointVector,
     ) -> JointVector {
-        self.transfer *= self.decay(input.dt_s);
+        self.transfer.decay(input.dt_s);
         if let Some(next) = self.pending.take() {
-            let old = self.controllers[self.active.index()].compute(model, input, torque_limit_nm)
-                + self.transfer;
+            let old = self
+                .transfer
+                .apply(&self.controllers[self.active.index()].compute(
+                    model,
+                    input,
+                    torque_limit_nm,
+                ));
             let new = &mut self.controllers[next.index()];
             new.reset();
             let tau = new.compute(model, input, torque_limit_nm);
             self.active = next;
-            self.transfer = if self.time_constant_s > 0.0 {
-                old - tau
-            } else {
-                JointVector::zeros()
-            };
-            return tau + self.transfer;
+            return self.transfer.switch(&old, &tau);
         }
-        self.controllers[self.active.index()].compute(model, input, torque_limit_nm) + self.transfer
+        self.transfer
+            .apply(&self.controllers[self.active.index()].compute(model, input, torque_limit_nm))
     }
 
     fn reset(&mut self) {

@@ -2,14 +2,14 @@
 //! and the bumpless transfer when it is switched (the torque difference at the switch is added
 //! and decays with a time constant), and the torque and DAC codes last written.
 
-use puma_control::{ControlInput, Controller};
+use puma_control::{BumplessTransfer, ControlInput, Controller};
 use puma_hw::N_JOINTS;
 use puma_model::{JointVector, Model};
 
 pub(crate) struct Actuation {
     controller: Box<dyn Controller>,
     switch_pending: bool,
-    bump_offset: JointVector,
+    transfer: BumplessTransfer,
     last_request: JointVector,
     /// Torque commanded this tick after the DAC's clipping (N m); zero when not driving.
     pub tau: JointVector,
@@ -18,11 +18,11 @@ pub(crate) struct Actuation {
 }
 
 impl Actuation {
-    pub fn new(controller: Box<dyn Controller>) -> Self {
+    pub fn new(controller: Box<dyn Controller>, transfer_time_constant_s: f64) -> Self {
         Self {
             controller,
             switch_pending: false,
-            bump_offset: JointVector::zeros(),
+            transfer: BumplessTransfer::new(transfer_time_constant_s),
             last_request: JointVector::zeros(),
             tau: JointVector::zeros(),
             dac: [0; N_JOINTS],
@@ -45,7 +45,7 @@ impl Actuation {
     /// driven from rest).
     pub fn reset(&mut self) {
         self.controller.reset();
-        self.bump_offset = JointVector::zeros();
+        self.transfer.clear();
     }
 
     /// The controller's request for this tick (N m), with the bumpless transfer.
@@ -54,18 +54,18 @@ impl Actuation {
         model: &Model,
         input: &ControlInput,
         limit: &JointVector,
-        time_constant_s: f64,
     ) -> JointVector {
-        let mut raw = self.controller.compute(model, input, limit);
-        if self.switch_pending {
-            // Start the new controller from the old one's torque.
-            self.bump_offset = self.last_request - raw;
+        self.transfer.decay(input.dt_s);
+        let raw = self.controller.compute(model, input, limit);
+        let request = if self.switch_pending {
+            // The new controller starts from the torque the old one last commanded.
             self.switch_pending = false;
-        }
-        raw += self.bump_offset;
-        self.bump_offset *= (-input.dt_s / time_constant_s).exp();
-        self.last_request = raw;
-        raw
+            self.transfer.switch(&self.last_request, &raw)
+        } else {
+            self.transfer.apply(&raw)
+        };
+        self.last_request = request;
+        request
     }
 
     /// Another source (the calibration's servo) drove the arm this tick.

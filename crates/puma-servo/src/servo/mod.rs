@@ -159,7 +159,7 @@ impl<A: ArmIo + CycleClock> ServoLoop<A> {
             state: ServoState::PoweredOff,
             calibration_trusted: false,
             setpoints: SetpointGenerator::new(),
-            actuation: Actuation::new(controller),
+            actuation: Actuation::new(controller, config.bumpless_time_constant_s),
             calibration: None,
             calibration_outcome: None,
             port,
@@ -473,12 +473,7 @@ impl<A: ArmIo + CycleClock> ServoLoop<A> {
             qdd_des: setpoint.qdd,
         };
         let limit = JointVector::from(self.supervisor.limits().max_torque_nm);
-        self.actuation.request(
-            &self.model,
-            &input,
-            &limit,
-            self.config.bumpless_time_constant_s,
-        )
+        self.actuation.request(&self.model, &input, &limit)
     }
 
     /// The setpoint of the current state; during calibration, the calibration servo's torque.
