@@ -534,11 +534,13 @@ impl Worker {
             let (move_spec, move_duration) = self.joint_move_path(start, None, 0.5)?;
             let eval = self.execute_path(move_spec, move_duration, &start)?;
             if !eval.success {
+                // Keep the code of why the approach ended (a fault stays a `fault`, a cancel a
+                // `cancelled`), and say it was the approach.
                 let mut o = self.motion_outcome(id, name, eval);
-                o.error = Some(TaskError::cancelled(format!(
-                    "the move to the path's start did not finish: {}",
-                    o.error.map(|e| e.message).unwrap_or_default()
-                )));
+                o.error = o.error.map(|e| TaskError {
+                    message: format!("the move to the path's start did not finish: {}", e.message),
+                    ..e
+                });
                 return Ok(o);
             }
             approach_eval = Some(eval);

@@ -12,9 +12,18 @@ use puma_sim::{Pacing, SimOptions, SimulatedArm};
 use puma_tasks::{parse_task, LocalArm, TaskExecutor, TaskOutcome};
 
 fn executor(pacing: Pacing) -> TaskExecutor {
+    executor_with_faults(pacing, Vec::new()).0
+}
+
+/// An executor on a simulated arm with `faults` injected, and the arm's link (for its state).
+fn executor_with_faults(
+    pacing: Pacing,
+    faults: Vec<puma_sim::FaultSpec>,
+) -> (TaskExecutor, std::sync::Arc<LocalArm>) {
     let arm = SimulatedArm::new(SimOptions {
         seed: 7,
         pacing,
+        faults,
         ..SimOptions::default()
     });
     let servo = ServoLoop::new(
@@ -26,11 +35,9 @@ fn executor(pacing: Pacing) -> TaskExecutor {
     )
     .unwrap();
     let (thread, handle, status) = ServoThread::spawn(servo, ThreadOptions::default()).unwrap();
-    TaskExecutor::spawn(
-        Box::new(std::sync::Arc::new(LocalArm::new(thread, handle, status))),
-        Model::puma560(),
-    )
-    .unwrap()
+    let link = std::sync::Arc::new(LocalArm::new(thread, handle, status));
+    let ex = TaskExecutor::spawn(Box::new(link.clone()), Model::puma560()).unwrap();
+    (ex, link)
 }
 
 fn run(ex: &TaskExecutor, name: &str, body: &str) -> TaskOutcome {
@@ -314,4 +321,89 @@ fn malformed_requests_get_precise_errors() {
         Some("payload")
     );
     let _ = JointVector::zeros();
+}
+
+#[test]
+fn a_fault_while_a_task_waits_for_its_motion_ends_the_task_at_once_with_the_fault() {
+    // Joint 2's amplifier fails at 6 s of arm time (since power-on), during a 10 s move that
+    // starts right after calibration (about 2 s). The arm runs with the wall clock, as served.
+    const FAULT_T_S: f64 = 6.0;
+    let (ex, link) = executor_with_faults(
+        Pacing::WallClock,
+        vec![format!("amp-fault:2@{FAULT_T_S}").parse().unwrap()],
+    );
+    assert!(run(&ex, "calibrate", r#"{"version":1}"#).ok);
+    let started_t_s = link.state().t_s;
+    assert!(
+        started_t_s < FAULT_T_S - 1.0,
+        "calibration ended at {started_t_s} s, too late for this test's fault"
+    );
+    let moved = run(
+        &ex,
+        "move",
+        r#"{"version":1,"joint_rad":[1.0,0.5,-1.5,0.5,0.5,0.5],"duration_s":10.0}"#,
+    );
+    let replied_t_s = link.state().t_s;
+    assert!(!moved.ok, "{moved:?}");
+    let error = moved.error.as_ref().unwrap();
+    assert_eq!(error.code, "fault", "{moved:?}");
+    assert!(error.message.contains("amplifier-fault"), "{moved:?}");
+    let e = moved.evaluation.as_ref().unwrap();
+    assert_eq!(e.reason.as_deref(), Some("amplifier-fault"));
+    assert_eq!(moved.final_state.as_deref(), Some("fault"));
+    // The motion's figures end at the fault, ...
+    assert!(
+        e.duration_s < FAULT_T_S - started_t_s + 0.1,
+        "motion {} s from {started_t_s} s",
+        e.duration_s
+    );
+    // ... and the task answered at once (the settling time after it), not when the 10 s move
+    // would have ended nor at the task's own time limit: both in arm time.
+    assert!(
+        replied_t_s < FAULT_T_S + 2.0,
+        "answered at {replied_t_s} s of arm time, the fault was at {FAULT_T_S} s"
+    );
+}
+
+#[test]
+fn a_fault_during_the_approach_of_a_follow_is_a_fault_outcome() {
+    // The path starts away from the arm, so `follow` first moves there; the amplifier fails
+    // during that approach.
+    const FAULT_T_S: f64 = 4.5;
+    let (ex, link) = executor_with_faults(
+        Pacing::WallClock,
+        vec![format!("amp-fault:1@{FAULT_T_S}").parse().unwrap()],
+    );
+    assert!(run(&ex, "calibrate", r#"{"version":1}"#).ok);
+    assert!(link.state().t_s < FAULT_T_S - 1.0);
+    let here = link.state().q_des_rad;
+    let mut start = here;
+    // Joint 1 two radians away (within its limits): an approach of a few seconds.
+    start[0] = if here[0] > 0.0 {
+        here[0] - 2.0
+    } else {
+        here[0] + 2.0
+    };
+    // One 2 s segment at rest at its start (rad, tau in s from the segment's start).
+    let coefficients: Vec<[f64; 6]> = start
+        .iter()
+        .map(|q| [*q, 0.0, 0.0, 0.0, 0.0, 0.0])
+        .collect();
+    let body = serde_json::json!({
+        "version": 1,
+        "approach": true,
+        "path": {"kind": "polynomial", "times_s": [0.0, 2.0], "coefficients": [coefficients]},
+    });
+    let followed = run(&ex, "follow", &body.to_string());
+    assert!(!followed.ok, "{followed:?}");
+    let error = followed.error.as_ref().unwrap();
+    assert_eq!(error.code, "fault", "{followed:?}");
+    assert!(
+        error
+            .message
+            .contains("the move to the path's start did not finish")
+            && error.message.contains("amplifier-fault"),
+        "{followed:?}"
+    );
+    assert!(link.state().t_s < FAULT_T_S + 2.0);
 }
