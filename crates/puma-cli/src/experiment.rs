@@ -6,15 +6,26 @@
 //! phase (t in [0, T] with T the last knot's time), RMS error in steady state (t in
 //! [T + 1, T + 3] s: the hold after the last knot, once the first second of settling is over),
 //! peak and RMS torque over the dynamic phase, and the loop's deadline misses.
+//!
+//! Injected faults (`--inject`) apply to every controller's run: each run starts from power-on,
+//! so a fault at t seconds of simulated time since power-on hits every controller at the same
+//! moment of its run. With the default seed (1) at 200 Hz: calibration until 2.2 s, the move to
+//! the start (and 1 s of settling) until 7.6 s, the Table 2 trajectory from 7.6 to 18.6 s, the
+//! hold until 21.6 s; other seeds power on elsewhere and move to the start for longer or
+//! shorter. A run that faults ends there, after one more second of loop (the log
+//! shows how the arm came to rest); its metrics cover what ran, its fault is named in
+//! `metrics.json`, `metrics.md` and the printed table, the other controllers still run, and
+//! `puma experiment` exits with status 1.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 use puma_control::AnyController;
+use puma_hw::{CalibrationOptions, IoConfig};
 use puma_model::{JointVector, Model};
-use puma_servo::{Command, LogFiles, ServoConfig, ServoState};
-use puma_sim::{SimOptions, SimulatedArm};
+use puma_servo::{Command, LogFiles, ServoConfig, ServoLoop, ServoState};
+use puma_sim::{FaultSpec, SimOptions, SimulatedArm};
 use puma_traj::knots::KnotFile;
 use puma_traj::plan::PlanOptions;
 use puma_traj::{plan_path, JointMove, PlannedPath, Trajectory};
@@ -47,6 +58,8 @@ pub struct ExperimentOptions {
     pub inertia_scale: f64,
     /// Controllers to run.
     pub controllers: Vec<String>,
+    /// Simulator faults injected into every controller's run (times since power-on).
+    pub faults: Vec<FaultSpec>,
     /// Write figures.
     pub figures: bool,
     /// Show a progress bar.
@@ -72,6 +85,43 @@ pub struct ControllerMetrics {
     pub timing: puma_servo::TimingSummary,
     /// Final servo state of the run ("holding" unless a fault stopped it).
     pub final_state: String,
+    /// The fault that ended the run early (`null` if none did).
+    pub fault: Option<RunFault>,
+}
+
+/// Why a controller's run ended early.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct RunFault {
+    /// Stable name, as the loop logs it (`amplifier-fault`, `emergency-stop`, ...), or
+    /// `calibration-failed` / `calibration-refused` when calibration ended without one.
+    pub name: String,
+    /// What and where, with the value and the limit.
+    pub message: String,
+    /// Where the run was: `calibration`, `move to start` or `trajectory`.
+    pub phase: String,
+    /// Simulated time since power-on when the run saw it (s).
+    pub t_s: f64,
+}
+
+/// Loop time after a fault, so that the log shows how the arm came to rest (s).
+const AFTER_FAULT_S: f64 = 1.0;
+/// Longest a controlled stop (a fault's, at the end of the move to the start) is waited for (s).
+const STOP_WAIT_S: f64 = 10.0;
+
+fn is_faulted(state: ServoState) -> bool {
+    matches!(state, ServoState::Fault { .. } | ServoState::EmergencyStop)
+}
+
+/// The fault of a faulted state: (name, message).
+fn state_fault(state: ServoState) -> Option<(String, String)> {
+    match state {
+        ServoState::Fault { reason } => Some((reason.name().to_string(), reason.to_string())),
+        ServoState::EmergencyStop => Some((
+            "emergency-stop".to_string(),
+            "the emergency stop was pressed".to_string(),
+        )),
+        _ => None,
+    }
 }
 
 /// The whole result (`metrics.json`).
@@ -96,6 +146,17 @@ fn rms(values: impl Iterator<Item = f64>) -> f64 {
     }
 }
 
+impl Metrics {
+    /// The controllers whose run faulted.
+    pub fn faulted(&self) -> Vec<&str> {
+        self.controllers
+            .iter()
+            .filter(|(_, c)| c.fault.is_some())
+            .map(|(n, _)| n.as_str())
+            .collect()
+    }
+}
+
 /// Root-mean of the per-joint values over joints 1-3 (the arm).
 pub fn arm_mean(values: &[f64; 6]) -> f64 {
     ((values[0].powi(2) + values[1].powi(2) + values[2].powi(2)) / 3.0).sqrt()
@@ -107,6 +168,7 @@ fn metrics_of(
     misses: u64,
     state: ServoState,
     timing: puma_servo::TimingSummary,
+    fault: Option<RunFault>,
 ) -> ControllerMetrics {
     let mut m = ControllerMetrics {
         rms_error_dynamic: [0.0; 6],
@@ -117,6 +179,7 @@ fn metrics_of(
         deadline_misses: misses,
         timing,
         final_state: state.name().to_string(),
+        fault,
     };
     let dynamic: Vec<usize> = (0..series.t_s.len())
         .filter(|&k| series.t_s[k] >= 0.0 && series.t_s[k] <= duration_s)
@@ -124,6 +187,9 @@ fn metrics_of(
     let steady: Vec<usize> = (0..series.t_s.len())
         .filter(|&k| series.t_s[k] >= duration_s + 1.0 && series.t_s[k] <= duration_s + 3.0)
         .collect();
+    // A window without samples (a run that faulted before or during it) has no figures: NaN,
+    // written as null in metrics.json and "-" in metrics.md, never a 0 that reads as perfect.
+    let none = |window: &[usize], v: f64| if window.is_empty() { f64::NAN } else { v };
     for j in 0..6 {
         let err = |k: usize| series.q_des[k][j] - series.q[k][j];
         m.rms_error_dynamic[j] = rms(dynamic.iter().map(|&k| err(k)));
@@ -134,11 +200,21 @@ fn metrics_of(
             .map(|&k| series.tau[k][j].abs())
             .fold(0.0, f64::max);
         m.rms_torque[j] = rms(dynamic.iter().map(|&k| series.tau[k][j]));
+        for v in [
+            &mut m.rms_error_dynamic[j],
+            &mut m.max_error_dynamic[j],
+            &mut m.peak_torque[j],
+            &mut m.rms_torque[j],
+        ] {
+            *v = none(&dynamic, *v);
+        }
+        m.rms_error_steady[j] = none(&steady, m.rms_error_steady[j]);
     }
     m
 }
 
-/// Runs one controller from power-on; returns its series and metrics.
+/// Runs one controller from power-on; returns its series and metrics. A fault (injected or
+/// not) ends the run early with the fault in the metrics, not an error.
 fn run_controller(
     model: &Model,
     name: &str,
@@ -149,6 +225,7 @@ fn run_controller(
     let arm = SimulatedArm::new(SimOptions {
         seed: options.seed,
         inertia_scale: options.inertia_scale,
+        faults: options.faults.clone(),
         ..SimOptions::default()
     });
     let dir = options.out.join(name);
@@ -157,8 +234,55 @@ fn run_controller(
         log: LogFiles::in_dir(&dir),
         ..ServoConfig::default()
     };
-    let mut servo = crate::servo_cmd::calibrated_loop(model, arm, controller, config, |_| {})
-        .with_context(|| format!("controller {name}"))?;
+    let mut servo = ServoLoop::new(
+        arm,
+        model.clone(),
+        &IoConfig::puma560(),
+        Box::new(controller),
+        config,
+    )
+    .with_context(|| format!("controller {name}: starting the servo loop"))?;
+    let duration = trajectory.duration_s();
+    let ticks = ((duration + 3.0) * options.rate_hz).round() as usize;
+    let mut series = Series {
+        t_s: Vec::with_capacity(ticks),
+        q_des: Vec::with_capacity(ticks),
+        q: Vec::with_capacity(ticks),
+        tau: Vec::with_capacity(ticks),
+    };
+
+    // Power-on calibration.
+    let calibration = servo.calibrate(CalibrationOptions::default());
+    let calibrated = servo.state() == ServoState::Holding;
+    if calibration.is_err() || !calibrated {
+        let (fault_name, message) = match (&calibration, state_fault(servo.state())) {
+            (Err(e), Some((n, _))) => (n, e.to_string()),
+            (Err(e), None) => ("calibration-failed".to_string(), e.to_string()),
+            (Ok(_), Some(f)) => f,
+            (Ok(report), None) => (
+                "calibration-refused".to_string(),
+                report
+                    .joints
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(i, j)| match j {
+                        // The calibration errors name their joint; others get it here.
+                        Some(Err(e)) if e.to_string().starts_with("joint ") => Some(e.to_string()),
+                        Some(Err(e)) => Some(format!("joint {}: {e}", i + 1)),
+                        _ => None,
+                    })
+                    .collect::<Vec<_>>()
+                    .join("; "),
+            ),
+        };
+        let fault = RunFault {
+            name: fault_name,
+            message,
+            phase: "calibration".into(),
+            t_s: servo.status().t_s,
+        };
+        return finish_run(name, servo, series, duration, 0, options, fault);
+    }
     let mut handle = servo.take_handle().expect("handle");
 
     // Move to the trajectory's start (READY for Table 2) within half the speed and a quarter of
@@ -175,23 +299,30 @@ fn run_controller(
     .map_err(|e| anyhow::anyhow!("{e}"))?;
     let settle = to_ready.duration_s() + 1.0;
     send(&mut handle, Command::Move(Box::new(to_ready)))?;
-    servo.run_for(settle);
+    servo.run_until(settle, |s| is_faulted(s.state()));
+    if servo.state() == ServoState::Stopping {
+        // A fault's controlled stop: it ends in the fault.
+        servo.run_until(STOP_WAIT_S, |s| s.state() != ServoState::Stopping);
+    }
+    if let Some((fault_name, message)) = state_fault(servo.state()) {
+        let fault = RunFault {
+            name: fault_name,
+            message,
+            phase: "move to start".into(),
+            t_s: servo.status().t_s,
+        };
+        handle.collect_garbage();
+        return finish_run(name, servo, series, duration, 0, options, fault);
+    }
     if servo.state() != ServoState::Holding {
         bail!("{name}: the move to the start ended in {:?}", servo.state());
     }
 
     // The trajectory, then the hold; record every tick.
-    let duration = trajectory.duration_s();
     send(&mut handle, Command::Move(Box::new(trajectory.clone())))?;
     let misses_before = servo.timing().deadline_misses;
-    let ticks = ((duration + 3.0) * options.rate_hz).round() as usize;
-    let mut series = Series {
-        t_s: Vec::with_capacity(ticks),
-        q_des: Vec::with_capacity(ticks),
-        q: Vec::with_capacity(ticks),
-        tau: Vec::with_capacity(ticks),
-    };
     let t0 = servo.status().t_s;
+    let mut fault = None;
     for _ in 0..ticks {
         servo.run_ticks(1);
         let s = servo.status();
@@ -200,26 +331,57 @@ fn run_controller(
         series.q_des.push(s.q_des);
         series.q.push(s.q);
         series.tau.push(s.tau);
-        if matches!(
-            s.state,
-            ServoState::Fault { .. } | ServoState::EmergencyStop
-        ) {
+        if let Some((fault_name, message)) = state_fault(s.state) {
+            fault = Some(RunFault {
+                name: fault_name,
+                message,
+                phase: "trajectory".into(),
+                t_s: s.t_s,
+            });
             break;
         }
     }
     handle.collect_garbage();
-    let state = servo.state();
     let misses = servo.timing().deadline_misses - misses_before;
+    match fault {
+        Some(f) => finish_run(name, servo, series, duration, misses, options, f),
+        None => {
+            let state = servo.state();
+            let (_, log, timing) = servo.finish()?;
+            report_dropped(name, &log);
+            let timing = timing.summary(options.rate_hz);
+            let metrics = metrics_of(&series, duration, misses, state, timing, None);
+            Ok((series, metrics))
+        }
+    }
+}
+
+/// Ends a faulted run: one more second of loop for the log, then the metrics of what ran.
+fn finish_run(
+    name: &str,
+    mut servo: ServoLoop<SimulatedArm>,
+    series: Series,
+    duration: f64,
+    misses: u64,
+    options: &ExperimentOptions,
+    fault: RunFault,
+) -> anyhow::Result<(Series, ControllerMetrics)> {
+    servo.run_for(AFTER_FAULT_S);
+    let state = servo.state();
     let (_, log, timing) = servo.finish()?;
+    report_dropped(name, &log);
+    let timing = timing.summary(options.rate_hz);
+    let metrics = metrics_of(&series, duration, misses, state, timing, Some(fault));
+    Ok((series, metrics))
+}
+
+fn report_dropped(name: &str, log: &puma_servo::LogSummary) {
     if log.dropped > 0 {
         eprintln!(
             "puma experiment: {name}: {} log records dropped",
             log.dropped
         );
     }
-    let timing = timing.summary(options.rate_hz);
-    let metrics = metrics_of(&series, duration, misses, state, timing);
-    Ok((series, metrics))
 }
 
 fn send(handle: &mut puma_servo::ServoHandle, command: Command) -> anyhow::Result<()> {
@@ -286,6 +448,16 @@ pub fn run(model: &Model, options: &ExperimentOptions) -> anyhow::Result<(Metric
             b.set_message(name.clone());
         }
         let (series, m) = run_controller(model, name, &trajectory, options)?;
+        if let Some(f) = &m.fault {
+            let line = format!(
+                "puma experiment: {name}: {} in {} at {:.3} s: {}",
+                f.name, f.phase, f.t_s, f.message
+            );
+            match &bar {
+                Some(b) => b.println(line),
+                None => eprintln!("{line}"),
+            }
+        }
         metrics.controllers.insert(name.clone(), m);
         runs.push(Run {
             controller: name.clone(),
@@ -311,6 +483,7 @@ pub fn run(model: &Model, options: &ExperimentOptions) -> anyhow::Result<(Metric
             &options.out,
             &runs,
             &knot_times,
+            knots.interpolation,
         )?);
     }
     Ok((metrics, files))
@@ -333,10 +506,32 @@ pub fn markdown(m: &Metrics) -> String {
         ];
         for (label, v, scale) in rows {
             s.push_str(&format!("| {name} | {label} |"));
+            let cell = |x: f64| {
+                if x.is_finite() {
+                    format!(" {:.3} |", x * scale)
+                } else {
+                    " - |".to_string()
+                }
+            };
             for x in v.iter() {
-                s.push_str(&format!(" {:.3} |", x * scale));
+                s.push_str(&cell(*x));
             }
-            s.push_str(&format!(" {:.3} |\n", arm_mean(v) * scale));
+            s.push_str(&cell(arm_mean(v)));
+            s.push('\n');
+        }
+    }
+    let faulted: Vec<_> = m
+        .controllers
+        .iter()
+        .filter_map(|(n, c)| c.fault.as_ref().map(|f| (n, f)))
+        .collect();
+    if !faulted.is_empty() {
+        s.push_str("\n## Faults\n\nThese runs ended early; their figures cover what ran.\n\n| controller | phase | t since power-on (s) | fault | message |\n|---|---|---|---|---|\n");
+        for (n, f) in faulted {
+            s.push_str(&format!(
+                "| {n} | {} | {:.3} | {} | {} |\n",
+                f.phase, f.t_s, f.name, f.message
+            ));
         }
     }
     s.push_str(&format!(
@@ -411,7 +606,7 @@ pub fn plan_only(model: &Model, file: &Path, out: &Path, json: bool) -> anyhow::
         series.tau.push(model.rnea(&s.q, &s.qd, &s.qdd).into());
     }
     let knot_times: Vec<f64> = planned.knots.iter().map(|k| k.t_s).collect();
-    let files = crate::plots::write_desired_figure(out, &series, &knot_times)?;
+    let files = crate::plots::write_desired_figure(out, &series, &knot_times, knots.interpolation)?;
     let ok = validation.is_ok();
     if json {
         println!(
@@ -447,10 +642,10 @@ pub fn plan_only(model: &Model, file: &Path, out: &Path, json: bool) -> anyhow::
             );
         }
         match &validation {
-            Ok(Some(peaks)) => println!(
-                "valid within the supervisor's limits; peaks: {}",
-                peaks_json(peaks)
-            ),
+            Ok(Some(peaks)) => {
+                println!("valid within the supervisor's limits; peaks:");
+                print!("{}", peaks_table(peaks, &limits));
+            }
             Ok(None) => {
                 println!("straight lines within the joint, speed, acceleration and torque limits at every millisecond")
             }
@@ -470,4 +665,42 @@ fn peaks_json(p: &puma_traj::validate::Peaks) -> serde_json::Value {
         "acceleration_rad_s2": of(&p.acceleration),
         "torque_nm": of(&p.torque),
     })
+}
+
+/// The plan's peaks per joint as a table: each quantity's peak, its share of the limit and when.
+pub fn peaks_table(p: &puma_traj::validate::Peaks, limits: &puma_traj::validate::Limits) -> String {
+    let mut s = format!("{:<28}", "joint");
+    for j in 1..=6 {
+        s.push_str(&format!("{:>10}", format!("j{j}")));
+    }
+    s.push('\n');
+    let rows: [(&str, &[puma_traj::validate::Peak; 6], &JointVector); 3] = [
+        ("velocity (rad/s)", &p.velocity, &limits.max_velocity_rad_s),
+        (
+            "acceleration (rad/s^2)",
+            &p.acceleration,
+            &limits.max_acceleration_rad_s2,
+        ),
+        ("torque (N m)", &p.torque, &limits.max_torque_nm),
+    ];
+    for (label, peaks, limit) in rows {
+        let line = |name: String, cell: &dyn Fn(usize) -> String| {
+            let mut l = format!("{name:<28}");
+            for j in 0..6 {
+                l.push_str(&format!("{:>10}", cell(j)));
+            }
+            l.push('\n');
+            l
+        };
+        s.push_str(&line(format!("peak {label}"), &|j| {
+            format!("{:.3}", peaks[j].value)
+        }));
+        s.push_str(&line("  % of limit".into(), &|j| {
+            format!("{:.1}", 100.0 * peaks[j].value / limit[j])
+        }));
+        s.push_str(&line("  at t (s)".into(), &|j| {
+            format!("{:.3}", peaks[j].t_s)
+        }));
+    }
+    s
 }

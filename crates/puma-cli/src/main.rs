@@ -106,6 +106,13 @@ enum Command {
         /// Controllers to run (comma-separated); default all, the paper's pd and ct first.
         #[arg(long, value_delimiter = ',')]
         controllers: Vec<String>,
+        /// Inject a simulator fault into every controller's run, <fault>[:<joint>][@<seconds>]
+        /// (seconds of simulated time since power-on; with seed 1 at 200 Hz calibration ends
+        /// at 2.2 s and Table 2 runs from 7.6 to 18.6 s); see `puma calibrate --help`.
+        /// A run that faults is named in the output and metrics, the others still run, and
+        /// the exit status is 1. Repeatable.
+        #[arg(long, value_name = "FAULT", value_parser = parse_fault)]
+        inject: Vec<puma_sim::FaultSpec>,
         /// Skip the figures.
         #[arg(long)]
         no_figures: bool,
@@ -162,7 +169,6 @@ enum Command {
         #[arg(long)]
         motion: bool,
     },
-    /// Time the model routines in-process (median ns per call over random inputs).
     /// Serve the arm on the network: the control, planning and task nodes in one process on the
     /// simulated arm (peer-to-peer, no router), listening on tcp/127.0.0.1:7447 by default.
     Serve {
@@ -176,6 +182,7 @@ enum Command {
         #[command(subcommand)]
         node: NodeCommand,
     },
+    /// Time the model routines in-process (median ns per call over random inputs).
     Bench {
         /// Print one JSON object `{"fk_ns": ..., ...}` instead of a table.
         #[arg(long)]
@@ -279,6 +286,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             seed,
             inertia_scale,
             controllers,
+            inject,
             no_figures,
             json,
         } => {
@@ -299,6 +307,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 } else {
                     controllers
                 },
+                faults: inject,
                 figures: !no_figures,
                 progress: !json && io::stderr().is_terminal(),
             };
@@ -314,6 +323,16 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     options.out.display(),
                     started.elapsed().as_secs_f64()
                 );
+            }
+            let faulted = metrics.faulted();
+            if !faulted.is_empty() {
+                eprintln!(
+                    "puma experiment: {} of {} runs faulted: {}",
+                    faulted.len(),
+                    metrics.controllers.len(),
+                    faulted.join(", ")
+                );
+                return Ok(ExitCode::from(1));
             }
         }
         Command::Plan { file, out, json } => {

@@ -15,6 +15,7 @@ use std::sync::OnceLock;
 use anyhow::Context as _;
 use plotters::coord::Shift;
 use plotters::prelude::*;
+use puma_traj::knots::Interpolation;
 
 /// One controller's run of the experiment, sampled every servo tick; time from the start of
 /// the trajectory (s), angles in rad, torques in N m.
@@ -73,9 +74,10 @@ pub fn write_figures(
     dir: &Path,
     runs: &[Run],
     knot_times_s: &[f64],
+    interpolation: Interpolation,
 ) -> anyhow::Result<Vec<PathBuf>> {
     register_bundled_font()?;
-    let figures = build_figures(runs, knot_times_s);
+    let figures = build_figures(runs, knot_times_s, interpolation);
     write_all(dir, &figures)
 }
 
@@ -85,6 +87,7 @@ pub fn write_desired_figure(
     dir: &Path,
     series: &Series,
     knot_times_s: &[f64],
+    interpolation: Interpolation,
 ) -> anyhow::Result<Vec<PathBuf>> {
     register_bundled_font()?;
     let knots: Vec<f64> = knot_times_s
@@ -94,7 +97,7 @@ pub fn write_desired_figure(
         .collect();
     let figure = joint_figure(
         "fig5_desired".into(),
-        "Fig. 5 - Desired joint trajectory (planned)".into(),
+        desired_title(interpolation, None),
         series,
         &knots,
         "desired angle (deg)",
@@ -196,7 +199,20 @@ struct Figure {
     panels: Vec<Panel>,
 }
 
-fn build_figures(runs: &[Run], knot_times_s: &[f64]) -> Vec<Figure> {
+/// The title of Fig. 5, from the knot file's interpolation, and the run it shows if any.
+pub fn desired_title(interpolation: Interpolation, run: Option<&str>) -> String {
+    let how = match interpolation {
+        Interpolation::Cubic => "cubic through the knots",
+        Interpolation::Quintic => "quintic through the knots",
+        Interpolation::CartesianLine => "straight lines between the knots (cartesian-line)",
+    };
+    match run {
+        Some(r) => format!("Fig. 5 - Desired joint trajectory ({how}; run {r})"),
+        None => format!("Fig. 5 - Desired joint trajectory ({how})"),
+    }
+}
+
+fn build_figures(runs: &[Run], knot_times_s: &[f64], interpolation: Interpolation) -> Vec<Figure> {
     let Some(first) = runs.first() else {
         return Vec::new();
     };
@@ -209,10 +225,7 @@ fn build_figures(runs: &[Run], knot_times_s: &[f64]) -> Vec<Figure> {
 
     figures.push(joint_figure(
         "fig5_desired".into(),
-        format!(
-            "Fig. 5 - Desired joint trajectory (cubic through the knots; run {})",
-            first.controller
-        ),
+        desired_title(interpolation, Some(&first.controller)),
         &first.series,
         &knots,
         "desired angle (deg)",
@@ -919,7 +932,7 @@ mod tests {
     fn writes_every_figure_and_skips_missing_paper_runs() {
         let dir = std::env::temp_dir().join(format!("puma-plots-test-{}", std::process::id()));
         let runs = vec![synthetic("pd", 600, 1.0), synthetic("ct-full", 600, 0.1)];
-        let files = write_figures(&dir, &runs, &[0.0, 1.0, 2.0]).unwrap();
+        let files = write_figures(&dir, &runs, &[0.0, 1.0, 2.0], Interpolation::Cubic).unwrap();
         let names: Vec<String> = files
             .iter()
             .map(|p| p.file_name().unwrap().to_string_lossy().into_owned())
@@ -970,7 +983,13 @@ mod tests {
         constant.series.q_des[1][0] = f64::NAN;
         let mut one = synthetic("odd name/with space", 1, 1.0);
         one.series.tau.clear();
-        let files = write_figures(&dir, &[empty, constant, one], &[0.0, f64::NAN, 5.0]).unwrap();
+        let files = write_figures(
+            &dir,
+            &[empty, constant, one],
+            &[0.0, f64::NAN, 5.0],
+            Interpolation::Quintic,
+        )
+        .unwrap();
         assert!(files
             .iter()
             .any(|p| p.ends_with("fig_odd_name_with_space_error.png")));
@@ -980,11 +999,40 @@ mod tests {
     #[test]
     fn no_runs_write_nothing_and_bad_dir_is_an_error() {
         let dir = std::env::temp_dir().join("puma-plots-test-none");
-        assert!(write_figures(&dir, &[], &[]).unwrap().is_empty());
+        assert!(write_figures(&dir, &[], &[], Interpolation::Cubic)
+            .unwrap()
+            .is_empty());
         let file = std::env::temp_dir().join(format!("puma-plots-file-{}", std::process::id()));
         std::fs::write(&file, b"x").unwrap();
         let runs = vec![synthetic("pd", 50, 1.0)];
-        assert!(write_figures(&file.join("sub"), &runs, &[]).is_err());
+        assert!(write_figures(&file.join("sub"), &runs, &[], Interpolation::Cubic).is_err());
         std::fs::remove_file(&file).ok();
+    }
+
+    #[test]
+    fn fig5_is_titled_by_the_knot_files_interpolation() {
+        let runs = vec![synthetic("ct", 20, 1.0)];
+        for (interpolation, words) in [
+            (Interpolation::Cubic, "cubic through the knots"),
+            (Interpolation::Quintic, "quintic through the knots"),
+            (
+                Interpolation::CartesianLine,
+                "straight lines between the knots (cartesian-line)",
+            ),
+        ] {
+            let figures = build_figures(&runs, &[0.0, 0.05], interpolation);
+            let fig5 = figures.iter().find(|f| f.stem == "fig5_desired").unwrap();
+            assert_eq!(
+                fig5.title,
+                format!("Fig. 5 - Desired joint trajectory ({words}; run ct)")
+            );
+            assert_eq!(
+                desired_title(interpolation, None),
+                format!("Fig. 5 - Desired joint trajectory ({words})")
+            );
+        }
+        // No other interpolation's word in another's title.
+        let quintic = desired_title(Interpolation::Quintic, None);
+        assert!(!quintic.contains("cubic"), "{quintic}");
     }
 }

@@ -2,34 +2,36 @@
 
 use std::io::Write;
 use std::process::{Command, Stdio};
+use std::time::Duration;
 
 use serde_json::Value;
 
+mod common;
+
+/// Longest any one command of these tests may run (the longest runs a few seconds).
+const LIMIT: Duration = Duration::from_secs(300);
+
+fn puma_raw(args: &[&str], stdin: &str) -> common::Finished {
+    let mut p = common::Limited::spawn(
+        Command::new(env!("CARGO_BIN_EXE_puma"))
+            .args(args)
+            .stdin(Stdio::piped()),
+        format!("puma {}", args.join(" ")),
+    );
+    let mut input = p.child().stdin.take().unwrap();
+    input.write_all(stdin.as_bytes()).unwrap();
+    drop(input);
+    p.wait(LIMIT)
+}
+
 fn puma(args: &[&str], stdin: &str) -> (i32, Vec<Value>, String) {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_puma"))
-        .args(args)
-        .stdin(Stdio::piped())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("puma runs");
-    child
-        .stdin
-        .take()
-        .unwrap()
-        .write_all(stdin.as_bytes())
-        .unwrap();
-    let out = child.wait_with_output().unwrap();
-    let stdout = String::from_utf8(out.stdout).unwrap();
-    let lines = stdout
+    let out = puma_raw(args, stdin);
+    let lines = out
+        .stdout
         .lines()
         .map(|l| serde_json::from_str(l).unwrap_or_else(|e| panic!("{l}: {e}")))
         .collect();
-    (
-        out.status.code().unwrap_or(-1),
-        lines,
-        String::from_utf8(out.stderr).unwrap(),
-    )
+    (out.code(), lines, out.stderr)
 }
 
 #[test]
@@ -214,4 +216,106 @@ fn a_fault_during_motion_names_its_reason_and_fails() {
     let (code, _, stderr) = puma(&["hold", "--controller", "magic"], "");
     assert_eq!(code, 2);
     assert!(stderr.contains("ct-full"), "{stderr}");
+}
+
+#[test]
+fn help_gives_every_command_its_own_sentence() {
+    let out = puma_raw(&["--help"], "");
+    assert_eq!(out.code(), 0, "{}", out.stderr);
+    // The "Commands:" block: "  name  sentence" per line.
+    let commands: Vec<(String, String)> = out
+        .stdout
+        .lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| l.starts_with("  "))
+        .map(|l| {
+            let l = l.trim();
+            let (name, rest) = l.split_once(' ').unwrap_or((l, ""));
+            (name.to_string(), rest.trim().to_string())
+        })
+        .collect();
+    let sentence = |name: &str| {
+        commands
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, s)| s.clone())
+            .unwrap_or_else(|| panic!("{name} missing from:\n{}", out.stdout))
+    };
+    assert!(
+        sentence("serve").starts_with("Serve the arm on the network"),
+        "{}",
+        out.stdout
+    );
+    assert!(
+        sentence("bench").starts_with("Time the model routines"),
+        "{}",
+        out.stdout
+    );
+    for (name, s) in &commands {
+        assert!(!s.is_empty(), "{name} has no sentence:\n{}", out.stdout);
+        let same: Vec<&String> = commands
+            .iter()
+            .filter(|(_, t)| t == s)
+            .map(|(n, _)| n)
+            .collect();
+        assert_eq!(same.len(), 1, "{same:?} share a sentence");
+    }
+    assert!(commands.len() >= 11, "{commands:?}");
+}
+
+#[test]
+fn plan_prints_its_peaks_as_a_table_with_the_json_values() {
+    let dir = std::env::temp_dir().join(format!("puma-plan-table-{}", std::process::id()));
+    let file = concat!(env!("CARGO_MANIFEST_DIR"), "/../../examples/table2.toml");
+    let out_dir = dir.to_str().unwrap();
+    let human = puma_raw(&["plan", file, "--out", out_dir], "");
+    assert_eq!(human.code(), 0, "{}", human.stderr);
+    assert!(
+        !human.stdout.contains('{'),
+        "a JSON blob in the human output:\n{}",
+        human.stdout
+    );
+    let (code, json, _) = puma(&["plan", file, "--out", out_dir, "--json"], "");
+    assert_eq!(code, 0);
+    let v = &json[0]["validation"];
+    let header = human
+        .stdout
+        .lines()
+        .find(|l| l.starts_with("joint "))
+        .unwrap_or_else(|| panic!("no table header in:\n{}", human.stdout));
+    let columns: Vec<&str> = header.split_whitespace().skip(1).collect();
+    assert_eq!(columns, ["j1", "j2", "j3", "j4", "j5", "j6"]);
+    for (row, key) in [
+        ("peak velocity (rad/s)", "velocity_rad_s"),
+        ("peak acceleration (rad/s^2)", "acceleration_rad_s2"),
+        ("peak torque (N m)", "torque_nm"),
+    ] {
+        let line = human
+            .stdout
+            .lines()
+            .find(|l| l.starts_with(row))
+            .unwrap_or_else(|| panic!("no row {row:?} in:\n{}", human.stdout));
+        let values: Vec<f64> = line[row.len()..]
+            .split_whitespace()
+            .map(|x| x.parse().unwrap_or_else(|e| panic!("{row}: {x}: {e}")))
+            .collect();
+        assert_eq!(values.len(), 6, "{line}");
+        for j in 0..6 {
+            let expected = v[key][j].as_f64().unwrap();
+            assert!(
+                (values[j] - expected).abs() <= 0.0005 + 1e-12,
+                "{row} joint {}: table {} vs json {expected}",
+                j + 1,
+                values[j]
+            );
+        }
+    }
+    // Joint 2's torque peak is the largest of Table 2 (it holds the arm against gravity).
+    let torque: Vec<f64> = (0..6)
+        .map(|j| v["torque_nm"][j].as_f64().unwrap())
+        .collect();
+    assert!(torque.iter().all(|t| *t <= torque[1]), "{torque:?}");
+    assert!(human.stdout.contains("  % of limit") && human.stdout.contains("  at t (s)"));
+    std::fs::remove_dir_all(&dir).ok();
 }

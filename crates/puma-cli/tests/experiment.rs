@@ -2,8 +2,14 @@
 //! metrics.json interface.
 
 use std::process::Command;
+use std::time::Duration;
 
 use serde_json::Value;
+
+mod common;
+
+/// Longest one experiment may run (all six controllers take a few seconds).
+const LIMIT: Duration = Duration::from_secs(600);
 
 fn experiment(args: &[&str]) -> Value {
     let dir = std::env::temp_dir().join(format!(
@@ -11,16 +17,14 @@ fn experiment(args: &[&str]) -> Value {
         std::process::id(),
         args.join("_").replace(['/', ','], "-")
     ));
-    let out = Command::new(env!("CARGO_BIN_EXE_puma"))
-        .args(["experiment", "--no-figures", "--out", dir.to_str().unwrap()])
-        .args(args)
-        .output()
-        .expect("puma runs");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let out = common::run(
+        Command::new(env!("CARGO_BIN_EXE_puma"))
+            .args(["experiment", "--no-figures", "--out", dir.to_str().unwrap()])
+            .args(args),
+        LIMIT,
+        format!("puma experiment {}", args.join(" ")),
     );
+    assert!(out.status.success(), "{}", out.stderr);
     let text = std::fs::read_to_string(dir.join("metrics.json")).expect("metrics.json");
     assert!(dir.join("metrics.md").exists());
     let v: Value = serde_json::from_str(&text).unwrap();
@@ -140,20 +144,116 @@ fn straight_line_mode_runs_from_a_knot_file() {
     );
     let path = dir.join("table2_line_from_ready.toml");
     std::fs::write(&path, table2).unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_puma"))
-        .args([
+    let out = common::run(
+        Command::new(env!("CARGO_BIN_EXE_puma")).args([
             "plan",
             path.to_str().unwrap(),
             "--out",
             dir.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
-    assert_eq!(out.status.code(), Some(2));
-    let stderr = String::from_utf8_lossy(&out.stderr);
+        ]),
+        LIMIT,
+        "puma plan (a line out of READY)",
+    );
+    assert_eq!(out.code(), 2);
+    let stderr = &out.stderr;
     assert!(
         stderr.contains("segment 0") && stderr.contains("shoulder offset"),
         "{stderr}"
     );
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `puma experiment` with `args`, which is expected to fail: (exit code, metrics.json, metrics.md,
+/// stdout, stderr).
+fn failing_experiment(args: &[&str]) -> (i32, Value, String, String, String) {
+    let dir = std::env::temp_dir().join(format!(
+        "puma-experiment-fault-{}-{}",
+        std::process::id(),
+        args.join("_").replace(['/', ',', ':', '@'], "-")
+    ));
+    let out = common::run(
+        Command::new(env!("CARGO_BIN_EXE_puma"))
+            .args(["experiment", "--no-figures", "--out", dir.to_str().unwrap()])
+            .args(args),
+        LIMIT,
+        format!("puma experiment {}", args.join(" ")),
+    );
+    let json = std::fs::read_to_string(dir.join("metrics.json")).expect("metrics.json");
+    let md = std::fs::read_to_string(dir.join("metrics.md")).expect("metrics.md");
+    let v: Value = serde_json::from_str(&json).unwrap();
+    for controller in v["controllers"].as_object().unwrap().keys() {
+        assert!(
+            dir.join(controller).join("run.csv").exists(),
+            "{controller} log"
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+    (out.code(), v, md, out.stdout, out.stderr)
+}
+
+#[test]
+fn an_injected_fault_is_named_in_every_run_it_hits_and_fails_the_experiment() {
+    // Joint 2's amplifier fails 8 s after power-on: during the trajectory of every run (Table 2
+    // runs from 7.6 s with seed 1); the second controller still runs after the first faulted.
+    let (code, v, md, stdout, stderr) =
+        failing_experiment(&["--controllers", "pd,ct", "--inject", "amp-fault:2@8"]);
+    assert_eq!(code, 1, "{stderr}");
+    for c in ["pd", "ct"] {
+        let m = &v["controllers"][c];
+        assert_eq!(m["final_state"], "fault", "{c}: {m}");
+        let f = &m["fault"];
+        assert_eq!(f["name"], "amplifier-fault", "{c}: {f}");
+        assert_eq!(f["phase"], "trajectory", "{c}: {f}");
+        assert!(f["message"].as_str().unwrap().contains("joint 2"), "{f}");
+        let t = f["t_s"].as_f64().unwrap();
+        assert!((8.0..8.05).contains(&t), "{c}: fault seen at {t} s");
+        // Tracking figures of the 0.4 s that ran; no steady state was reached.
+        let dynamic = arr(&v, c, "rms_error_dynamic");
+        assert!(
+            dynamic.iter().all(|e| e.is_finite() && *e > 0.0),
+            "{dynamic:?}"
+        );
+        assert!(m["rms_error_steady"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(Value::is_null));
+        assert!(
+            md.contains(&format!("| {c} | trajectory | 8.0"))
+                && stdout.contains(&format!("| {c} | trajectory | 8.0")),
+            "{md}"
+        );
+        assert!(
+            stderr.contains(&format!("{c}: amplifier-fault in trajectory")),
+            "{stderr}"
+        );
+    }
+    assert!(
+        md.contains("## Faults") && md.contains("| pd | RMS error, steady | - |"),
+        "{md}"
+    );
+    assert!(stderr.contains("2 of 2 runs faulted: ct, pd"), "{stderr}");
+}
+
+#[test]
+fn a_fault_during_calibration_or_the_move_to_the_start_is_named_with_its_phase() {
+    let (code, v, _, _, stderr) =
+        failing_experiment(&["--controllers", "ct", "--inject", "estop@1.0"]);
+    assert_eq!(code, 1, "{stderr}");
+    let f = &v["controllers"]["ct"]["fault"];
+    assert_eq!(f["name"], "emergency-stop", "{f}");
+    assert_eq!(f["phase"], "calibration", "{f}");
+    let (code, v, _, _, stderr) =
+        failing_experiment(&["--controllers", "pd", "--inject", "amp-fault:1@4"]);
+    assert_eq!(code, 1, "{stderr}");
+    let f = &v["controllers"]["pd"]["fault"];
+    assert_eq!(f["name"], "amplifier-fault", "{f}");
+    assert_eq!(f["phase"], "move to start", "{f}");
+    assert!(f["message"].as_str().unwrap().contains("joint 1"), "{f}");
+    // No trajectory ran: no tracking figures at all.
+    assert!(v["controllers"]["pd"]["rms_error_dynamic"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .all(Value::is_null));
 }
