@@ -3,7 +3,10 @@ the evaluations, and stream a short teleoperation; against `puma serve`.
 
     python3 clients/python/run_demo.py [--endpoint tcp/127.0.0.1:7447] [--knots examples/table2.json]
 
-Exits non-zero if anything fails. Prints one JSON summary line at the end.
+Prints one JSON summary line at the end. Exits 0 if everything went as the paper says, 1 if a
+result is off, and 3 if a task failed (a fault of the arm, a refusal, no answer): the last
+line then names the task, the error code and the reason, e.g. `fault: follow: fault: the
+motion ended early: amplifier-fault`.
 """
 
 import argparse
@@ -32,7 +35,19 @@ def main():
     parser.add_argument("--password")
     args = parser.parse_args()
 
-    client = PumaClient(args.endpoint, args.arm, args.user, args.password)
+    try:
+        with PumaClient(args.endpoint, args.arm, args.user, args.password) as client:
+            return demo(client, args)
+    except PumaError as e:
+        # The arm faulted, or a task was refused or failed: say which and why, and fail.
+        print(f"{e.code or 'error'}: {e}", flush=True)
+        return 3
+    except TimeoutError as e:
+        print(f"timeout: {e}", flush=True)
+        return 3
+
+
+def demo(client, args):
     summary = {}
     state = client.state(timeout_s=10.0)
     print(f"connected: arm {args.arm} is {state['state']}, controller {state['controller']}")
@@ -85,7 +100,6 @@ def main():
           f"(stop cause {after['motion']['stop_cause']}), joints moved up to {moved:.4f} rad")
     summary["teleop"] = {"state_while_streaming": streaming, "state_after": after["state"],
                          "stop_cause": after["motion"]["stop_cause"], "moved_rad": moved}
-    client.close()
 
     ok = (summary["controllers"]["ct"]["rms_error_mrad_joints_1_3"]
           < summary["controllers"]["pd"]["rms_error_mrad_joints_1_3"]

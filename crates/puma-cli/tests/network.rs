@@ -2,14 +2,16 @@
 //! a flood of bad messages during a motion, killing the task node and the client mid-motion,
 //! and the logs afterwards. The tests run one at a time (each starts 1 kHz servo processes).
 
-use std::io::Read;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use puma_net::zenoh::{self, Wait};
 use serde_json::{json, Value};
+
+mod common;
+use common::{Finished, Limited, TestLimit};
 
 static SERIAL: Mutex<()> = Mutex::new(());
 
@@ -29,69 +31,31 @@ fn free_port() -> u16 {
         .port()
 }
 
-/// A child process killed when dropped.
-struct Proc {
-    child: Child,
-    name: &'static str,
-}
+/// Longest a test's own processes may run before it is failed.
+const TEST_LIMIT: Duration = Duration::from_secs(900);
+/// Backstop for a server whose test could not kill it (the harness itself killed): it exits by
+/// itself after this long.
+const SERVER_EXIT_AFTER_S: &str = "1200";
 
-impl Proc {
-    fn puma(name: &'static str, args: &[&str]) -> Self {
-        let child = Command::new(env!("CARGO_BIN_EXE_puma"))
+/// A `puma` process (a server: `serve` or `node`), in its own process group, killed when
+/// dropped.
+fn puma(name: &str, args: &[&str]) -> Limited {
+    Limited::spawn(
+        Command::new(env!("CARGO_BIN_EXE_puma"))
             .args(args)
-            .current_dir(repo())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("puma starts");
-        Proc { child, name }
-    }
-
-    fn kill9(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-
-    /// SIGTERM, then the exit status and standard output.
-    fn terminate(mut self) -> (bool, String, String) {
-        // SAFETY: sending a signal to our own child process.
-        unsafe { libc_kill(self.child.id() as i32, 15) };
-        let status = self.child.wait().unwrap();
-        let mut out = String::new();
-        let mut err = String::new();
-        self.child
-            .stdout
-            .take()
-            .unwrap()
-            .read_to_string(&mut out)
-            .unwrap();
-        self.child
-            .stderr
-            .take()
-            .unwrap()
-            .read_to_string(&mut err)
-            .unwrap();
-        (status.success(), out, err)
-    }
+            .args(["--exit-after", SERVER_EXIT_AFTER_S])
+            .current_dir(repo()),
+        name,
+    )
 }
 
-extern "C" {
-    #[link_name = "kill"]
-    fn libc_kill(pid: i32, sig: i32) -> i32;
-}
-
-impl Drop for Proc {
-    fn drop(&mut self) {
-        if let Ok(None) = self.child.try_wait() {
-            let _ = self.child.kill();
-            let _ = self.child.wait();
-            let mut err = String::new();
-            if let Some(mut e) = self.child.stderr.take() {
-                let _ = e.read_to_string(&mut err);
-            }
-            eprintln!("{} stderr:\n{err}", self.name);
-        }
-    }
+/// A Python script from the repository's root, run to its end within `limit`.
+fn python(args: &[&str], limit: Duration, what: &str) -> Finished {
+    common::run(
+        Command::new("python3").args(args).current_dir(repo()),
+        limit,
+        what,
+    )
 }
 
 fn session(endpoints: &[String], user: Option<(&str, &str)>) -> zenoh::Session {
@@ -212,11 +176,13 @@ fn task_when_up(s: &zenoh::Session, name: &str, body: Value, timeout_s: u64) -> 
 }
 
 fn python_has_zenoh() {
-    let ok = Command::new("python3")
-        .args(["-c", "import zenoh"])
-        .status()
-        .map(|s| s.success())
-        .unwrap_or(false);
+    let ok = python(
+        &["-c", "import zenoh"],
+        Duration::from_secs(60),
+        "python3 -c 'import zenoh'",
+    )
+    .status
+    .success();
     assert!(
         ok,
         "python3 with the eclipse-zenoh package is needed: pip install -r clients/python/requirements.txt"
@@ -226,20 +192,24 @@ fn python_has_zenoh() {
 #[test]
 fn the_python_client_runs_table2_with_both_controllers_and_teleoperates_against_puma_serve() {
     let _g = serial();
+    let _limit = TestLimit::new(
+        "the_python_client_runs_table2_with_both_controllers_and_teleoperates_against_puma_serve",
+        TEST_LIMIT,
+    );
     python_has_zenoh();
     let port = free_port();
     let endpoint = format!("tcp/127.0.0.1:{port}");
-    let _serve = Proc::puma("puma serve", &["serve", "--listen", &endpoint]);
-    let out = Command::new("python3")
-        .args(["clients/python/run_demo.py", "--endpoint", &endpoint])
-        .current_dir(repo())
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
+    let _serve = puma("puma serve", &["serve", "--listen", &endpoint]);
+    let out = python(
+        &["clients/python/run_demo.py", "--endpoint", &endpoint],
+        Duration::from_secs(600),
+        "the demo (run_demo.py)",
+    );
+    let stdout = &out.stdout;
     assert!(
         out.status.success(),
         "client failed:\n{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
+        out.stderr
     );
     let summary: Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
     let pd = summary["controllers"]["pd"]["rms_error_mrad_joints_1_3"]
@@ -257,9 +227,13 @@ fn the_python_client_runs_table2_with_both_controllers_and_teleoperates_against_
 #[test]
 fn only_operators_may_command_while_anyone_may_observe() {
     let _g = serial();
+    let _limit = TestLimit::new(
+        "only_operators_may_command_while_anyone_may_observe",
+        TEST_LIMIT,
+    );
     let port = free_port();
     let endpoint = format!("tcp/127.0.0.1:{port}");
-    let _serve = Proc::puma(
+    let _serve = puma(
         "puma serve (acl)",
         &[
             "serve",
@@ -397,9 +371,13 @@ fn rms3(e: &Value) -> Vec<f64> {
 #[test]
 fn thousands_of_bad_messages_during_a_motion_change_nothing() {
     let _g = serial();
+    let _limit = TestLimit::new(
+        "thousands_of_bad_messages_during_a_motion_change_nothing",
+        TEST_LIMIT,
+    );
     let port = free_port();
     let endpoint = format!("tcp/127.0.0.1:{port}");
-    let _serve = Proc::puma(
+    let _serve = puma(
         "puma serve",
         &["serve", "--listen", &endpoint, "--controller", "ct-full"],
     );
@@ -521,12 +499,16 @@ fn thousands_of_bad_messages_during_a_motion_change_nothing() {
 #[test]
 fn killing_the_task_node_mid_motion_stops_the_arm_and_a_restarted_node_reattaches() {
     let _g = serial();
+    let _limit = TestLimit::new(
+        "killing_the_task_node_mid_motion_stops_the_arm_and_a_restarted_node_reattaches",
+        TEST_LIMIT,
+    );
     let (p1, p2) = (free_port(), free_port());
     let control_ep = format!("tcp/127.0.0.1:{p1}");
     let task_ep = format!("tcp/127.0.0.1:{p2}");
     let log_dir = std::env::temp_dir().join(format!("puma-net-kill-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&log_dir);
-    let control = Proc::puma(
+    let control = puma(
         "puma node control",
         &[
             "node",
@@ -546,7 +528,7 @@ fn killing_the_task_node_mid_motion_stops_the_arm_and_a_restarted_node_reattache
         "--listen",
         &task_ep,
     ];
-    let mut task_node = Proc::puma("puma node task", &task_args);
+    let task_node = puma("puma node task", &task_args);
     let s = session(&[control_ep.clone(), task_ep.clone()], None);
     let watch = StateWatch::new(&s, "puma560");
     watch.wait_for("the control node's state", Duration::from_secs(30), |_| {
@@ -564,7 +546,7 @@ fn killing_the_task_node_mid_motion_stops_the_arm_and_a_restarted_node_reattache
         v["state"] == "moving"
     });
     std::thread::sleep(Duration::from_millis(800));
-    task_node.kill9();
+    task_node.kill();
     let killed_at = Instant::now();
     // The control node notices the silence and stops the arm by itself, in a controlled way.
     let stopped = watch.wait_for("the stop", Duration::from_secs(5), |v| {
@@ -580,12 +562,16 @@ fn killing_the_task_node_mid_motion_stops_the_arm_and_a_restarted_node_reattache
         .unwrap();
     assert!(fraction.iter().all(|f| f.as_f64().unwrap() < 1.0));
     // A new task node takes over.
-    let _task_node2 = Proc::puma("puma node task (restarted)", &task_args);
+    let _task_node2 = puma("puma node task (restarted)", &task_args);
     let home = task_when_up(&s, "home", json!({"pose": "ready"}), 30);
     assert_eq!(home["ok"], true, "{home}");
     // Nothing was lost from the control node's log.
-    let (ok, out, err) = control.terminate();
-    assert!(ok, "control node exit: {err}");
+    let Finished {
+        status,
+        stdout: out,
+        stderr: err,
+    } = control.terminate(Duration::from_secs(60));
+    assert!(status.success(), "control node exit: {err}");
     let summary: Value = serde_json::from_str(out.lines().last().unwrap()).unwrap();
     assert_eq!(summary["log"]["dropped"], 0, "{summary}");
     let written = summary["log"]["written"].as_u64().unwrap();
@@ -603,10 +589,14 @@ fn killing_the_task_node_mid_motion_stops_the_arm_and_a_restarted_node_reattache
 #[test]
 fn killing_the_client_mid_motion_cancels_its_task_and_stops_the_arm() {
     let _g = serial();
+    let _limit = TestLimit::new(
+        "killing_the_client_mid_motion_cancels_its_task_and_stops_the_arm",
+        TEST_LIMIT,
+    );
     python_has_zenoh();
     let port = free_port();
     let endpoint = format!("tcp/127.0.0.1:{port}");
-    let _serve = Proc::puma("puma serve", &["serve", "--listen", &endpoint]);
+    let _serve = puma("puma serve", &["serve", "--listen", &endpoint]);
     let s = session(std::slice::from_ref(&endpoint), None);
     let watch = StateWatch::new(&s, "puma560");
     assert_eq!(task(&s, "calibrate", json!({}), 120)["ok"], true);
@@ -616,17 +606,17 @@ fn killing_the_client_mid_motion_cancels_its_task_and_stops_the_arm() {
          c = PumaClient({endpoint:?})\n\
          c.move_joints([1.2, 0.3, -1.0, 0.6, 0.6, 0.6], duration_s=8.0)\n"
     );
-    let mut client = Command::new("python3")
-        .args(["-c", &script])
-        .current_dir(repo())
-        .spawn()
-        .unwrap();
+    let client = Limited::spawn(
+        Command::new("python3")
+            .args(["-c", &script])
+            .current_dir(repo()),
+        "the Python client",
+    );
     watch.wait_for("moving", Duration::from_secs(20), |v| {
         v["state"] == "moving"
     });
     std::thread::sleep(Duration::from_millis(500));
-    client.kill().unwrap();
-    let _ = client.wait();
+    client.kill();
     let killed_at = Instant::now();
     let stopped = watch.wait_for("the stop", Duration::from_secs(5), |v| {
         v["state"] == "holding" && v["motion"]["active"] == false
@@ -637,5 +627,125 @@ fn killing_the_client_mid_motion_cancels_its_task_and_stops_the_arm() {
     assert!(
         stopped["motion"]["duration_s"].as_f64().unwrap() < 6.0,
         "{stopped}"
+    );
+}
+
+#[test]
+fn a_client_script_that_fails_without_closing_its_session_still_exits() {
+    let _g = serial();
+    let _limit = TestLimit::new(
+        "a_client_script_that_fails_without_closing_its_session_still_exits",
+        TEST_LIMIT,
+    );
+    python_has_zenoh();
+    let port = free_port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let _serve = puma("puma serve", &["serve", "--listen", &endpoint]);
+    // Wait until the node answers, so the scripts below meet the error they are written for.
+    let s = session(std::slice::from_ref(&endpoint), None);
+    StateWatch::new(&s, "puma560").wait_for("the first state", Duration::from_secs(30), |_| true);
+    task_when_up(&s, "hold", json!({}), 10);
+    // An uncaught PumaError, the session never closed: the interpreter must still exit, with
+    // the error's status and message. (Before the client read states on a daemon thread of
+    // its own, Zenoh's callback thread kept `threading._shutdown` waiting forever.)
+    let failing = format!(
+        "import sys; sys.path.insert(0, 'clients/python')\n\
+         from puma_client import PumaClient\n\
+         c = PumaClient({endpoint:?})\n\
+         c.state(timeout_s=30.0)\n\
+         c.move_joints([0.0, 0.0, 0.0])\n"
+    );
+    let out = python(
+        &["-c", &failing],
+        Duration::from_secs(60),
+        "a script ending on an uncaught PumaError without close()",
+    );
+    assert_eq!(out.code(), 1, "{}\n{}", out.stdout, out.stderr);
+    assert!(
+        out.stderr.contains("PumaError: move: invalid (body)")
+            && out.stderr.contains("expected an array of length 6"),
+        "{}",
+        out.stderr
+    );
+    // A script that simply ends without close(): exits 0, its session closed at exit.
+    let forgetful = format!(
+        "import sys; sys.path.insert(0, 'clients/python')\n\
+         import puma_client\n\
+         c = puma_client.PumaClient({endpoint:?})\n\
+         assert c.state(timeout_s=30.0)['version'] == 1\n\
+         import atexit\n\
+         atexit.register(lambda: print('closed at exit:', c.closed))\n"
+    );
+    let out = python(
+        &["-c", &forgetful],
+        Duration::from_secs(60),
+        "a script ending without close()",
+    );
+    assert_eq!(out.code(), 0, "{}\n{}", out.stdout, out.stderr);
+    // atexit hooks run last-registered first: the script's hook sees the client still open;
+    // the client's own hook, registered at import, closes it after.
+    assert!(
+        out.stdout.contains("closed at exit: False"),
+        "{}",
+        out.stdout
+    );
+    // The context manager closes on the way out of an exception, and close() is idempotent.
+    let managed = format!(
+        "import sys; sys.path.insert(0, 'clients/python')\n\
+         from puma_client import PumaClient, PumaError\n\
+         try:\n\
+         \x20   with PumaClient({endpoint:?}) as c:\n\
+         \x20       c.move_joints([0.0])\n\
+         except PumaError as e:\n\
+         \x20   print('refused:', e.code, 'closed:', c.closed)\n\
+         c.close()\n\
+         c.close()\n\
+         try:\n\
+         \x20   c.stop()\n\
+         except RuntimeError as e:\n\
+         \x20   print('after close:', e)\n"
+    );
+    let out = python(
+        &["-c", &managed],
+        Duration::from_secs(60),
+        "a script using `with PumaClient(...)`",
+    );
+    assert_eq!(out.code(), 0, "{}\n{}", out.stdout, out.stderr);
+    assert!(
+        out.stdout.contains("refused: invalid closed: True")
+            && out.stdout.contains("used after close()"),
+        "{}",
+        out.stdout
+    );
+}
+
+#[test]
+fn the_demo_against_an_arm_that_faults_exits_non_zero_naming_the_fault() {
+    let _g = serial();
+    let _limit = TestLimit::new(
+        "the_demo_against_an_arm_that_faults_exits_non_zero_naming_the_fault",
+        TEST_LIMIT,
+    );
+    python_has_zenoh();
+    let port = free_port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    // Joint 2's amplifier fails 15 s after power-on: during the first Table 2 run (the demo
+    // calibrates, plans and moves to the start before it), or at the latest the second.
+    let _serve = puma(
+        "puma serve (amplifier fault)",
+        &["serve", "--listen", &endpoint, "--inject", "amp-fault:2@15"],
+    );
+    let out = python(
+        &["clients/python/run_demo.py", "--endpoint", &endpoint],
+        Duration::from_secs(600),
+        "the demo on an arm whose amplifier fails",
+    );
+    assert_eq!(out.code(), 3, "{}\n{}", out.stdout, out.stderr);
+    let last = out.stdout.lines().last().unwrap_or_default();
+    assert!(
+        last.starts_with("fault: ") && last.contains("amplifier-fault"),
+        "{}\n{}",
+        out.stdout,
+        out.stderr
     );
 }
