@@ -319,3 +319,27 @@ fn plan_prints_its_peaks_as_a_table_with_the_json_values() {
     assert!(human.stdout.contains("  % of limit") && human.stdout.contains("  at t (s)"));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn every_command_that_moves_the_arm_takes_inject() {
+    for command in [
+        &["calibrate"][..],
+        &["hold"],
+        &["jog"],
+        &["servo-stats"],
+        &["experiment"],
+        &["serve"],
+        &["node", "control"],
+    ] {
+        let mut args = command.to_vec();
+        args.push("--help");
+        let out = puma_raw(&args, "");
+        assert_eq!(out.code(), 0, "{}", out.stderr);
+        assert!(
+            out.stdout.contains("--inject <FAULT>"),
+            "puma {} has no --inject:\n{}",
+            command.join(" "),
+            out.stdout
+        );
+    }
+}

@@ -749,3 +749,63 @@ fn the_demo_against_an_arm_that_faults_exits_non_zero_naming_the_fault() {
         out.stderr
     );
 }
+
+#[test]
+fn a_fault_during_a_waiting_move_is_answered_at_once_with_the_fault() {
+    let _g = serial();
+    let _limit = TestLimit::new(
+        "a_fault_during_a_waiting_move_is_answered_at_once_with_the_fault",
+        TEST_LIMIT,
+    );
+    // Joint 3's amplifier fails 14 s after the served arm's power-on (its clock runs with the
+    // wall clock from the start of the process), during a 30 s move started after calibration.
+    const FAULT_T_S: f64 = 14.0;
+    let port = free_port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let inject = format!("amp-fault:3@{FAULT_T_S}");
+    let _serve = puma(
+        "puma serve (amplifier fault)",
+        &["serve", "--listen", &endpoint, "--inject", &inject],
+    );
+    let s = session(std::slice::from_ref(&endpoint), None);
+    let watch = StateWatch::new(&s, "puma560");
+    assert_eq!(task_when_up(&s, "calibrate", json!({}), 120)["ok"], true);
+    let before = watch.wait_for("holding", Duration::from_secs(10), |v| {
+        v["state"] == "holding"
+    });
+    let start_t_s = before["t_s"].as_f64().unwrap();
+    assert!(
+        start_t_s < FAULT_T_S - 2.0,
+        "calibrated at {start_t_s} s of arm time: too late for this test's fault"
+    );
+    let moved = task(
+        &s,
+        "move",
+        json!({"joint_rad": [1.2, 0.3, -1.0, 0.6, 0.6, 0.6], "duration_s": 30.0}),
+        120,
+    );
+    let after = watch.get().unwrap();
+    assert_eq!(moved["ok"], false, "{moved}");
+    assert_eq!(moved["error"]["code"], "fault", "{moved}");
+    assert!(
+        moved["error"]["message"]
+            .as_str()
+            .unwrap()
+            .contains("amplifier-fault"),
+        "{moved}"
+    );
+    assert_eq!(moved["evaluation"]["reason"], "amplifier-fault", "{moved}");
+    assert_eq!(moved["final_state"], "fault", "{moved}");
+    // Answered within a few seconds of arm time after the fault (0.2 s of settling, the state
+    // publication period and the network), not at the 30 s move's end or the task's limit.
+    let answered_t_s = after["t_s"].as_f64().unwrap();
+    assert!(
+        answered_t_s < FAULT_T_S + 3.0,
+        "answered at {answered_t_s} s of arm time; the fault was at {FAULT_T_S} s"
+    );
+    let duration = moved["evaluation"]["duration_s"].as_f64().unwrap();
+    assert!(
+        duration < FAULT_T_S - start_t_s + 0.5,
+        "the motion's figures run {duration} s from {start_t_s} s"
+    );
+}
