@@ -32,7 +32,11 @@ def main():
     parser.add_argument("--arm", default="puma560")
     parser.add_argument("--seconds", type=float, default=10.0)
     args = parser.parse_args()
-    client = PumaClient(args.endpoint, args.arm, watch=False)
+    with PumaClient(args.endpoint, args.arm, watch=False) as client:
+        measure(client, args)
+
+
+def measure(client, args):
     client.state(timeout_s=10.0)
     latencies_us = []
     received = [0]
@@ -61,7 +65,6 @@ def main():
         client.controller("pd")
         switch.append((time.perf_counter() - t0) * 1e3)
     switch.sort()
-    client.close()
     print(json.dumps({
         "messages": n,
         "rate_hz": n / args.seconds,
