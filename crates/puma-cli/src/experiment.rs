@@ -12,8 +12,9 @@
 //! moment of its run. With the default seed (1) at 200 Hz: calibration until 2.2 s, the move to
 //! the start (and 1 s of settling) until 7.6 s, the Table 2 trajectory from 7.6 to 18.6 s, the
 //! hold until 21.6 s; other seeds power on elsewhere and move to the start for longer or
-//! shorter. A run that faults ends there, after one more second of loop (the log
-//! shows how the arm came to rest); its metrics cover what ran, its fault is named in
+//! shorter. A run that faults ends there, after one more second of the loop, logged, so that
+//! the log covers what follows the fault (what the loop measures then is the supervisor's
+//! business); its metrics cover what ran, its fault is named in
 //! `metrics.json`, `metrics.md` and the printed table, the other controllers still run, and
 //! `puma experiment` exits with status 1.
 
@@ -103,7 +104,7 @@ pub struct RunFault {
     pub t_s: f64,
 }
 
-/// Loop time after a fault, so that the log shows how the arm came to rest (s).
+/// Loop time after a fault, so that the log covers what follows it (s).
 const AFTER_FAULT_S: f64 = 1.0;
 /// Longest a controlled stop (a fault's, at the end of the move to the start) is waited for (s).
 const STOP_WAIT_S: f64 = 10.0;

@@ -742,6 +742,14 @@ fn the_demo_against_an_arm_that_faults_exits_non_zero_naming_the_fault() {
     );
     assert_eq!(out.code(), 3, "{}\n{}", out.stdout, out.stderr);
     let last = out.stdout.lines().last().unwrap_or_default();
+    // The served arm's plant advances with the wall clock: a loaded host can trip the watchdog
+    // (20 ms of missed ticks) before the injected fault. The demo then names that fault, as it
+    // should, but this test is about the injected one.
+    assert!(
+        !last.contains("watchdog"),
+        "the watchdog tripped before the injected fault (host stalls):\n{}",
+        out.stdout
+    );
     assert!(
         last.starts_with("fault: ") && last.contains("amplifier-fault"),
         "{}\n{}",
