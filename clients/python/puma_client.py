@@ -125,8 +125,8 @@ class PumaClient:
         return False
 
     def __del__(self):
-        # A client dropped without close() (the session has its own references, so this runs
-        # only once nothing of the client is left).
+        # A client dropped without close() is closed when it is collected (nothing but weak
+        # references to it are kept, by the reader thread and the exit hook).
         try:
             self.close()
         except Exception:
