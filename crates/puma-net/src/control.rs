@@ -97,6 +97,18 @@ fn events_between(before: &Status, now: &Status) -> Vec<serde_json::Value> {
             "fault": fault, "detail": detail,
         }));
     }
+    // The loop followed the arm to rest after a fault: what became of it.
+    if let Some(record) = now.last_fault.filter(|r| r.closed()) {
+        let new = before
+            .last_fault
+            .is_none_or(|b| !b.closed() || b.t_s != record.t_s);
+        if new {
+            out.push(serde_json::json!({
+                "version": API_VERSION, "t_s": now.t_s, "event": "fault-settled",
+                "fault": record,
+            }));
+        }
+    }
     if now.motion.motion_id != before.motion.motion_id && now.motion.active {
         out.push(serde_json::json!({
             "version": API_VERSION, "t_s": now.t_s, "event": "motion-started",

@@ -6,19 +6,21 @@
 
 use puma_hw::N_JOINTS;
 use puma_model::JointVector;
-use serde::Serialize;
+use serde::{Deserialize, Deserializer, Serialize};
 
 use crate::safety::{FaultReason, ViolationSet};
+use crate::state::ServoState;
 
-/// A fault and its course: the record a lab needs after an incident. Plain data.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+/// A fault and its course: the record a lab needs after an incident. Plain data, the same from
+/// the loop to the network.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct FaultRecord {
     /// The cause: the first violation found.
     pub reason: FaultReason,
     /// Arm time when it was found (s).
     pub t_s: f64,
     /// The state the loop was in then.
-    pub state_before: &'static str,
+    pub state_before: StateName,
     /// Every kind of violation found from then until the record closed, the cause included.
     pub violations: ViolationSet,
     /// Measured joint angles when it was found (rad).
@@ -36,6 +38,22 @@ pub struct FaultRecord {
     pub at_rest: bool,
     /// The watch ended without the arm coming to rest within the timeout.
     pub timed_out: bool,
+}
+
+/// A state's name, one of [`ServoState::NAMES`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(transparent)]
+pub struct StateName(pub &'static str);
+
+impl<'de> Deserialize<'de> for StateName {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let name = String::deserialize(deserializer)?;
+        ServoState::NAMES
+            .iter()
+            .find(|n| **n == name)
+            .map(|n| StateName(n))
+            .ok_or_else(|| serde::de::Error::custom(format!("unknown state {name:?}")))
+    }
 }
 
 impl FaultRecord {
@@ -94,7 +112,7 @@ impl Aftermath {
         self.record = Some(FaultRecord {
             reason,
             t_s,
-            state_before,
+            state_before: StateName(state_before),
             violations,
             q_at_fault_rad: (*q).into(),
             qd_at_fault_rad_s: (*qd).into(),
@@ -190,6 +208,35 @@ mod tests {
         assert_eq!(r.stopping_time_s[0], 0.0);
         // Closed 0.5 s after the last motion.
         assert!((t - (1.0 + 0.495 + 0.5)).abs() < 3e-3, "{t}");
+    }
+
+    #[test]
+    fn the_record_goes_over_the_wire_and_comes_back_the_same() {
+        let mut a = Aftermath::new(0.5, 10.0, 0.01);
+        let q = JointVector::new(0.1, 0.2, 0.3, 0.4, 0.5, 0.6);
+        let reason = FaultReason::Collision {
+            joint: 2,
+            torque_nm: 31.5,
+            threshold_nm: 24.0,
+        };
+        a.begin(reason, 4.25, "moving", &q, &q);
+        let mut also = ViolationSet::EMPTY;
+        also.insert(&FaultReason::FollowingError {
+            joint: 2,
+            value_rad: 0.2,
+            limit_rad: 0.15,
+        });
+        a.update(4.26, &q, &q, false, also);
+        let record = *a.record().unwrap();
+        let text = serde_json::to_string(&record).unwrap();
+        assert!(
+            text.contains(r#""violations":["following-error","collision"]"#),
+            "{text}"
+        );
+        let back: FaultRecord = serde_json::from_str(&text).unwrap();
+        assert_eq!(back, record);
+        let bad = text.replace("\"moving\"", "\"flying\"");
+        assert!(serde_json::from_str::<FaultRecord>(&bad).is_err());
     }
 
     #[test]

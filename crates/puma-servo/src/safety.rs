@@ -9,11 +9,11 @@
 //! wrong).
 
 use puma_hw::{HwFault, N_JOINTS};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
 /// Why the supervisor stopped the arm.
-#[derive(Debug, Error, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Error, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "reason", rename_all = "kebab-case")]
 pub enum FaultReason {
     /// The emergency stop was pressed.
@@ -418,6 +418,26 @@ impl ViolationSet {
 impl Serialize for ViolationSet {
     fn serialize<S: serde::Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
         serializer.collect_seq(self.names())
+    }
+}
+
+impl<'de> Deserialize<'de> for ViolationSet {
+    fn deserialize<D: serde::Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let names = Vec::<String>::deserialize(deserializer)?;
+        let mut bits = 0u32;
+        for name in &names {
+            let code = FaultReason::NAMES
+                .iter()
+                .position(|n| n == name)
+                .ok_or_else(|| {
+                    serde::de::Error::custom(format!(
+                        "unknown fault reason {name:?} (expected one of {})",
+                        FaultReason::NAMES.join(", ")
+                    ))
+                })?;
+            bits |= 1 << code;
+        }
+        Ok(ViolationSet(bits))
     }
 }
 

@@ -69,6 +69,18 @@ impl ServoState {
         )
     }
 
+    /// Every state's name, as [`ServoState::name`] gives them.
+    pub const NAMES: [&'static str; 8] = [
+        "powered-off",
+        "calibrating",
+        "holding",
+        "moving",
+        "streaming",
+        "stopping",
+        "fault",
+        "emergency-stop",
+    ];
+
     /// A fault or an emergency stop: only a reset leaves it.
     pub fn is_fault(&self) -> bool {
         matches!(self, ServoState::Fault { .. } | ServoState::EmergencyStop)

@@ -2,6 +2,7 @@
 
 use nalgebra::Vector3;
 use puma_model::{JointVector, Model, N_JOINTS};
+use puma_servo::{FaultReason, FaultRecord};
 use serde::{Deserialize, Serialize};
 
 use crate::wire::{ArmState, MotionReport};
@@ -63,6 +64,9 @@ pub struct Evaluation {
     pub timing: TimingFigures,
     /// Controller that ran.
     pub controller: String,
+    /// When the motion ended in a fault: the fault and what became of the arm after it (per
+    /// joint the stopping time and distance, every violation until the arm was at rest).
+    pub fault: Option<FaultRecord>,
 }
 
 impl Evaluation {
@@ -109,6 +113,13 @@ impl Evaluation {
                 deadline_misses: motion.deadline_misses,
             },
             controller: settled.controller.clone(),
+            // The motion's stop cause names the fault that ended it.
+            fault: settled.last_fault.filter(|_| {
+                motion
+                    .stop_cause
+                    .as_deref()
+                    .is_some_and(|c| FaultReason::NAMES.contains(&c))
+            }),
         }
     }
 }

@@ -23,7 +23,7 @@ use crate::evaluation::Evaluation;
 use crate::link::ArmLink;
 use crate::planning::{plan_knots, plan_limits, validate_path, PlanReport};
 use crate::requests::{MoveTarget, QueueMode, Task, TaskRequest};
-use crate::wire::{CalibrationSummary, ControlRequest, JointPath, PathSpec, API_VERSION};
+use crate::wire::{ArmState, CalibrationSummary, ControlRequest, JointPath, PathSpec, API_VERSION};
 
 /// What a task returns.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -616,8 +616,14 @@ impl Worker {
         // Settle, in arm time, then measure where the arm came to rest.
         let settle_started = Instant::now();
         let mut settled = ended.clone();
-        while settled.t_s - ended.t_s < SETTLE_S
-            && settle_started.elapsed() < Duration::from_secs(5)
+        // After a fault, until the loop has followed the arm to rest (its record closed), so the
+        // evaluation carries the stopping times and distances.
+        let watching = |s: &ArmState| {
+            matches!(s.state.as_str(), "fault" | "emergency-stop" | "stopping")
+                && s.last_fault.is_some_and(|f| !f.closed())
+        };
+        while (settled.t_s - ended.t_s < SETTLE_S || watching(&settled))
+            && settle_started.elapsed() < Duration::from_secs(15)
             && !self.shutdown
         {
             std::thread::sleep(POLL);

@@ -8,7 +8,7 @@ use puma_control::{
     PdGravity,
 };
 use puma_model::{JointVector, N_JOINTS};
-use puma_servo::{MotionStats, Rejection, ServoState, Status, StopCause};
+use puma_servo::{FaultRecord, MotionStats, Rejection, ServoState, Status, StopCause};
 use puma_traj::cartesian::HermitePath;
 use puma_traj::plan::KnotTrajectory;
 use puma_traj::{PlannedPath, Trajectory};
@@ -474,6 +474,10 @@ pub struct ArmState {
     pub log_dropped: u64,
     /// The current or last motion.
     pub motion: MotionReport,
+    /// The current or last fault and what became of the arm after it: per joint the stopping
+    /// time and distance, every violation seen until the arm was at rest.
+    #[serde(default)]
+    pub last_fault: Option<FaultRecord>,
     /// Wall-clock time of publication, ns since the Unix epoch (for latency measurements).
     pub published_unix_ns: u128,
 }
@@ -519,6 +523,7 @@ impl ArmState {
             last_rejection: s.last_rejection.as_ref().map(rejection_text),
             log_dropped: s.log_dropped,
             motion: MotionReport::from(&s.motion),
+            last_fault: s.last_fault,
             published_unix_ns: std::time::SystemTime::now()
                 .duration_since(std::time::UNIX_EPOCH)
                 .map(|d| d.as_nanos())
