@@ -92,20 +92,75 @@ pub trait CycleClock {
 }
 
 /// The longest stretch before a deadline that [`sleep_until`] spins instead of sleeping: the
-/// kernel wakes a sleeping thread some microseconds late (timer slack, scheduling), so the last
-/// stretch is spent polling the clock.
+/// kernel wakes a sleeping thread some microseconds late (timer interrupt, scheduling), so the
+/// last stretch is spent polling the clock.
 pub const SPIN_MARGIN: std::time::Duration = std::time::Duration::from_micros(150);
 
 /// Sleeps until `spin` before `deadline`, then spins until it: median wake-up within a few
 /// microseconds of the deadline, at the price of the core being busy for `spin` per tick. Keep
 /// `spin` a small fraction of the period: a thread that never sleeps can be throttled by the
 /// host's CPU quota (seen on this project's VMs as 50 ms stalls every 100 ms).
+///
+/// The sleep is on an absolute deadline (`clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME)`, the
+/// clock behind [`std::time::Instant`] on Linux), so a preemption between reading the clock and
+/// entering the kernel does not push the wake-up back as a relative sleep would. No allocation,
+/// no lock.
 pub fn sleep_until(deadline: std::time::Instant, spin: std::time::Duration) {
-    let now = std::time::Instant::now();
-    if deadline > now + spin {
-        std::thread::sleep(deadline - now - spin);
-    }
+    let wake = deadline.checked_sub(spin).unwrap_or(deadline);
+    sleep_absolute(wake);
     while std::time::Instant::now() < deadline {
         std::hint::spin_loop();
+    }
+}
+
+/// Sleeps until `wake` (returns at once if it has passed), resuming after signals.
+#[cfg(target_os = "linux")]
+fn sleep_absolute(wake: std::time::Instant) {
+    let now = std::time::Instant::now();
+    if wake <= now {
+        return;
+    }
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid, writable timespec for the duration of the call.
+    if unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) } != 0 {
+        std::thread::sleep(wake - now);
+        return;
+    }
+    // `Instant` is CLOCK_MONOTONIC on Linux: the same instant on the kernel's clock is the clock's
+    // reading now plus what remains until `wake` (the two reads are a few tens of ns apart).
+    let remaining = wake - now;
+    let total_ns = ts.tv_nsec as u128 + remaining.subsec_nanos() as u128;
+    let target = libc::timespec {
+        tv_sec: ts.tv_sec
+            + remaining.as_secs() as libc::time_t
+            + (total_ns / 1_000_000_000) as libc::time_t,
+        tv_nsec: (total_ns % 1_000_000_000) as libc::c_long,
+    };
+    loop {
+        // SAFETY: `target` is a valid timespec; the remainder pointer may be null with
+        // TIMER_ABSTIME.
+        let rc = unsafe {
+            libc::clock_nanosleep(
+                libc::CLOCK_MONOTONIC,
+                libc::TIMER_ABSTIME,
+                &target,
+                std::ptr::null_mut(),
+            )
+        };
+        if rc != libc::EINTR {
+            return;
+        }
+    }
+}
+
+/// Sleeps until `wake` (returns at once if it has passed).
+#[cfg(not(target_os = "linux"))]
+fn sleep_absolute(wake: std::time::Instant) {
+    let now = std::time::Instant::now();
+    if wake > now {
+        std::thread::sleep(wake - now);
     }
 }
