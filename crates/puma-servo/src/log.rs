@@ -169,6 +169,10 @@ pub fn log_ring(capacity: usize, files: LogFiles) -> std::io::Result<(LogProduce
     let stop_flag = stop.clone();
     let handle = std::thread::Builder::new().name("puma-log".into()).spawn(
         move || -> std::io::Result<u64> {
+            // Normal priority and off the loop's CPU, whoever spawned this thread.
+            if let Some(m) = crate::rt::non_realtime_thread() {
+                eprintln!("puma-log: {m}");
+            }
             let mut written = 0u64;
             let mut sequence = 0u32;
             loop {

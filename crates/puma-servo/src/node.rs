@@ -52,6 +52,9 @@ pub struct ThreadOptions {
     /// Ask for memory locking and SCHED_FIFO at this priority (best effort; what was granted
     /// is logged to standard error).
     pub realtime_priority: Option<i32>,
+    /// Run the loop thread on this CPU only and move every other thread of the process off it
+    /// (see [`crate::rt::reserve_cpu`]). A CPU the process may not use is an error at spawn.
+    pub cpu: Option<usize>,
 }
 
 /// Longest controlled stop waited for at shutdown before the brakes go on regardless (s).
@@ -70,16 +73,29 @@ impl ServoThread {
         let mut handle = servo
             .take_handle()
             .ok_or_else(|| std::io::Error::other("the loop's command handle was already taken"))?;
+        if let Some(cpu) = options.cpu {
+            // Before the loop thread exists: it and every later thread inherit "not this CPU",
+            // and the loop thread then takes it for itself.
+            crate::rt::reserve_cpu(cpu)
+                .map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidInput, e))?;
+        }
         let (mut status_in, status_out) = triple_buffer::triple_buffer(&servo.status());
         let shutdown = Arc::new(AtomicBool::new(false));
         let stop_flag = shutdown.clone();
         let join = std::thread::Builder::new()
             .name("puma-servo".into())
             .spawn(move || {
-                if let Some(priority) = options.realtime_priority {
-                    let report = crate::rt::try_realtime(priority);
-                    for m in &report.messages {
-                        eprintln!("servo thread: {m}");
+                if options.realtime_priority.is_some() || options.cpu.is_some() {
+                    match crate::rt::setup_loop_thread(&crate::rt::LoopThreadOptions {
+                        fifo_priority: options.realtime_priority,
+                        cpu: options.cpu,
+                    }) {
+                        Ok(report) => {
+                            for m in &report.messages {
+                                eprintln!("servo thread: {m}");
+                            }
+                        }
+                        Err(e) => eprintln!("servo thread: {e}"),
                     }
                 }
                 while !stop_flag.load(Ordering::Acquire) {
