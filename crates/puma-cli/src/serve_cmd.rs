@@ -59,6 +59,10 @@ pub struct ControlArgs {
     /// Stop a trajectory when the commanding node's heartbeat is silent this long (ms).
     #[arg(long, default_value_t = 250.0)]
     pub heartbeat_timeout_ms: f64,
+    /// Run the servo loop on this CPU only, every other thread of the process (network, tasks,
+    /// log) off it.
+    #[arg(long, value_name = "N")]
+    pub cpu: Option<usize>,
 }
 
 fn stop_flag() -> anyhow::Result<Arc<AtomicBool>> {
@@ -146,7 +150,8 @@ fn start_arm(model: &Model, args: &ControlArgs) -> anyhow::Result<Arc<LocalArm>>
     let (thread, handle, status) = ServoThread::spawn(
         servo,
         ThreadOptions {
-            realtime_priority: Some(80),
+            realtime_priority: Some(crate::servo_cmd::REALTIME_PRIORITY),
+            cpu: args.cpu,
         },
     )
     .context("starting the servo thread")?;

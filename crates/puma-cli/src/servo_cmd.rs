@@ -31,6 +31,9 @@ pub struct ArmArgs {
     /// Pace the loop to the wall clock (SCHED_FIFO and memory locking are requested).
     #[arg(long)]
     pub realtime: bool,
+    /// Run the servo loop on this CPU only, every other thread of the process off it.
+    #[arg(long, value_name = "N")]
+    pub cpu: Option<usize>,
     /// The watchdog trips after the loop has missed its deadlines for this long in a row (ms).
     #[arg(long, default_value_t = 20.0)]
     pub watchdog_ms: f64,
@@ -42,6 +45,10 @@ pub struct ArmArgs {
     pub json: bool,
 }
 
+/// SCHED_FIFO priority of the loop with `--realtime`: cyclictest's customary 80, above the
+/// kernel's threaded interrupt handlers (50), below its migration and watchdog threads (99).
+pub const REALTIME_PRIORITY: i32 = 80;
+
 /// A calibrated loop on the simulated arm.
 fn start(model: &Model, args: &ArmArgs) -> anyhow::Result<ServoLoop<SimulatedArm>> {
     if !(args.rate.is_finite() && (50.0..=20_000.0).contains(&args.rate)) {
@@ -49,12 +56,6 @@ fn start(model: &Model, args: &ArmArgs) -> anyhow::Result<ServoLoop<SimulatedArm
     }
     let controller = AnyController::by_name(&args.controller)
         .map_err(|e| anyhow::anyhow!("--controller: {e}"))?;
-    if args.realtime {
-        let report = puma_servo::rt::try_realtime(80);
-        for m in &report.messages {
-            eprintln!("puma: {m}");
-        }
-    }
     let arm = SimulatedArm::new(SimOptions {
         seed: args.seed,
         pacing: if args.realtime {
@@ -74,9 +75,41 @@ fn start(model: &Model, args: &ArmArgs) -> anyhow::Result<ServoLoop<SimulatedArm
         },
         ..ServoConfig::default()
     };
-    calibrated_loop(model, arm, controller, config, |limits| {
-        limits.watchdog_s = args.watchdog_ms * 1e-3
-    })
+    let mut servo = new_loop(model, arm, controller, config)?;
+    servo.limits_mut().watchdog_s = args.watchdog_ms * 1e-3;
+    // The loop runs on this thread: set it up once the log drain runs (started by
+    // `ServoLoop::new` at normal priority), so that it is moved off the loop's CPU rather than
+    // spawned onto it; calibration then already runs as the loop will.
+    if args.realtime || args.cpu.is_some() {
+        let report = puma_servo::rt::setup_loop_thread(&puma_servo::rt::LoopThreadOptions {
+            fifo_priority: args.realtime.then_some(REALTIME_PRIORITY),
+            cpu: args.cpu,
+        })?;
+        for m in &report.messages {
+            eprintln!("puma: {m}");
+        }
+    }
+    servo
+        .calibrate(CalibrationOptions::default())
+        .context("calibration")?;
+    Ok(servo)
+}
+
+/// The servo loop on `arm` with `controller` and `config`, not yet calibrated.
+fn new_loop(
+    model: &Model,
+    arm: SimulatedArm,
+    controller: AnyController,
+    config: ServoConfig,
+) -> anyhow::Result<ServoLoop<SimulatedArm>> {
+    ServoLoop::new(
+        arm,
+        model.clone(),
+        &IoConfig::puma560(),
+        Box::new(controller),
+        config,
+    )
+    .context("starting the servo loop")
 }
 
 /// The servo loop on `arm` with `controller` and `config`, limits adjusted by `adjust`, powered
@@ -88,14 +121,7 @@ pub fn calibrated_loop(
     config: ServoConfig,
     adjust: impl FnOnce(&mut puma_servo::SafetyLimits),
 ) -> anyhow::Result<ServoLoop<SimulatedArm>> {
-    let mut servo = ServoLoop::new(
-        arm,
-        model.clone(),
-        &IoConfig::puma560(),
-        Box::new(controller),
-        config,
-    )
-    .context("starting the servo loop")?;
+    let mut servo = new_loop(model, arm, controller, config)?;
     adjust(servo.limits_mut());
     servo
         .calibrate(CalibrationOptions::default())
@@ -343,6 +369,7 @@ pub fn servo_stats(
                 "max_consecutive_misses": t.max_consecutive_misses,
                 "skipped_deadlines": t.skipped_deadlines,
                 "realtime": args.realtime,
+                "cpu": args.cpu,
                 "controller": status.controller,
                 "motion": motion,
                 "state": state.name(),
