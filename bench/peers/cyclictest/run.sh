@@ -56,7 +56,8 @@ CT_VERSION="$("$CT" --help 2>&1 | sed -n 's/^cyclictest V *//p' | head -n1 || tr
 PKG_VERSION="$(dpkg-query -W -f='${Version}' rt-tests 2>/dev/null || echo unknown)"
 PREEMPT=""
 if [ -r /sys/kernel/debug/sched/preempt ]; then
-  PREEMPT="$(cat /sys/kernel/debug/sched/preempt)"        # e.g. "none (voluntary) full"
+  # Readable but refused when debugfs is mounted without the scheduler's permission.
+  PREEMPT="$(cat /sys/kernel/debug/sched/preempt 2>/dev/null || true)"   # e.g. "none (voluntary) full"
 elif dmesg >/dev/null 2>&1; then
   PREEMPT="$(dmesg | sed -n 's/.*Dynamic Preempt: *//p' | tail -n1 || true)"
 fi
