@@ -6,7 +6,9 @@ interrupts, softirqs, IPI vectors) and follows the loop thread `--pid` from each
 moment it runs again. Its deadline is the sleep timer's soft expiry plus `--spin-us` (the loop
 sleeps until that long before the deadline, then spins). For each wake-up that ran more than
 `--late-us` after its deadline, and each time the thread was preempted for longer than that,
-it prints where the time went and what held the CPU, then a summary by cause.
+it prints where the time went and what held the CPU, then a summary by cause. Only the time
+after the thread first runs at a real-time priority counts (its start-up before the set-up is
+not the loop).
 
 Causes:
   timer-late/idle   the sleep timer's interrupt came late while the CPU was idle: the virtual
@@ -119,7 +121,14 @@ def main():
     current = {}
     last_ts = {}
     stall_ns = (a.spin_us + a.late_us) * 1e3
+    realtime = False
     for (ts, cpu, comm, pid, ev, rest) in parse(a.trace):
+        if not realtime:
+            if ev == "sched_switch":
+                m = SWITCH.search(rest)
+                realtime = bool(m) and int(m["npid"]) == L and int(m["nprio"]) < 100
+            if not realtime:
+                continue
         n_events += 1
         first_ts = first_ts or ts
         if current.get(cpu) == L and cpu in last_ts and ts - last_ts[cpu] > stall_ns:
