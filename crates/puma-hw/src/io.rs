@@ -164,3 +164,25 @@ fn sleep_absolute(wake: std::time::Instant) {
         std::thread::sleep(wake - now);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::time::{Duration, Instant};
+
+    #[test]
+    fn sleep_until_never_returns_before_the_deadline() {
+        // Behaviour, not timing: whatever the spin split, the call returns at or after the
+        // deadline (how late is the benchmark's business). Deadlines in the past return at once.
+        for (ahead_us, spin_us) in [(0, 0), (300, 0), (300, 150), (2_000, 150), (50, 200)] {
+            let deadline = Instant::now() + Duration::from_micros(ahead_us);
+            sleep_until(deadline, Duration::from_micros(spin_us));
+            assert!(
+                Instant::now() >= deadline,
+                "{ahead_us} us ahead, {spin_us} us spin"
+            );
+        }
+        let past = Instant::now() - Duration::from_millis(5);
+        sleep_until(past, SPIN_MARGIN);
+    }
+}
