@@ -11,7 +11,8 @@
 #
 # Environment: LATE_US (50), OUT_DIR (bench/build/trace-<stamp>), SPIN_US (the loop's spin
 # before each deadline: the smaller of 150 us and a fifth of the period, as `puma_hw`).
-# Needs root (tracefs); mounts tracefs if it is not mounted; restores tracing_on=0 on exit.
+# Needs root (tracefs); mounts tracefs if it is not mounted; on exit, events off and the
+# clock and buffer size as they were.
 set -euo pipefail
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 RATE="${1:-1000}"
@@ -38,7 +39,15 @@ if [ ! -e "$T/trace" ]; then
 fi
 [ -e "$T/trace" ] || { echo "no tracefs at /sys/kernel/tracing or /sys/kernel/debug/tracing" >&2; exit 2; }
 
-cleanup() { echo 0 > "$T/tracing_on" 2>/dev/null || true; echo > "$T/set_event" 2>/dev/null || true; }
+# Leave the tracing interface as found: events off, default clock, the buffer back to its size.
+OLD_BUF_KB="$(cat "$T/buffer_size_kb" | tr -dc 0-9)"
+cleanup() {
+  echo 0 > "$T/tracing_on" 2>/dev/null || true
+  echo > "$T/set_event" 2>/dev/null || true
+  echo local > "$T/trace_clock" 2>/dev/null || true
+  echo > "$T/trace" 2>/dev/null || true
+  [ -n "$OLD_BUF_KB" ] && echo "$OLD_BUF_KB" > "$T/buffer_size_kb" 2>/dev/null || true
+}
 trap cleanup EXIT
 
 cd "$HERE/.."
