@@ -64,6 +64,10 @@ pub struct ControlArgs {
     /// By default the simulated plant waits for the loop's ticks.
     #[arg(long)]
     pub wall_clock_plant: bool,
+    /// Run the servo loop on this CPU only, every other thread of the process (network, tasks,
+    /// log) off it.
+    #[arg(long, value_name = "N")]
+    pub cpu: Option<usize>,
 }
 
 fn stop_flag() -> anyhow::Result<Arc<AtomicBool>> {
@@ -155,7 +159,8 @@ fn start_arm(model: &Model, args: &ControlArgs) -> anyhow::Result<Arc<LocalArm>>
     let (thread, handle, status) = ServoThread::spawn(
         servo,
         ThreadOptions {
-            realtime_priority: Some(80),
+            realtime_priority: Some(crate::servo_cmd::REALTIME_PRIORITY),
+            cpu: args.cpu,
         },
     )
     .context("starting the servo thread")?;

@@ -36,6 +36,9 @@ pub struct ArmArgs {
     /// with real I/O). By default the simulated plant waits for the loop's ticks.
     #[arg(long, requires = "realtime")]
     pub wall_clock_plant: bool,
+    /// Run the servo loop on this CPU only, every other thread of the process off it.
+    #[arg(long, value_name = "N")]
+    pub cpu: Option<usize>,
     /// The watchdog trips after the loop has missed its deadlines for this long in a row (ms).
     #[arg(long, default_value_t = 20.0)]
     pub watchdog_ms: f64,
@@ -47,6 +50,10 @@ pub struct ArmArgs {
     pub json: bool,
 }
 
+/// SCHED_FIFO priority of the loop with `--realtime`: cyclictest's customary 80, above the
+/// kernel's threaded interrupt handlers (50), below its migration and watchdog threads (99).
+pub const REALTIME_PRIORITY: i32 = 80;
+
 /// A calibrated loop on the simulated arm.
 fn start(model: &Model, args: &ArmArgs) -> anyhow::Result<ServoLoop<SimulatedArm>> {
     if !(args.rate.is_finite() && (50.0..=20_000.0).contains(&args.rate)) {
@@ -54,12 +61,6 @@ fn start(model: &Model, args: &ArmArgs) -> anyhow::Result<ServoLoop<SimulatedArm
     }
     let controller = AnyController::by_name(&args.controller)
         .map_err(|e| anyhow::anyhow!("--controller: {e}"))?;
-    if args.realtime {
-        let report = puma_servo::rt::try_realtime(80);
-        for m in &report.messages {
-            eprintln!("puma: {m}");
-        }
-    }
     let arm = SimulatedArm::new(SimOptions {
         seed: args.seed,
         pacing: if args.wall_clock_plant {
@@ -81,35 +82,43 @@ fn start(model: &Model, args: &ArmArgs) -> anyhow::Result<ServoLoop<SimulatedArm
         },
         ..ServoConfig::default()
     };
-    calibrated_loop(model, arm, controller, config, |limits| {
-        limits.watchdog_s = args.watchdog_ms * 1e-3
-    })
+    let mut servo = new_loop(model, arm, controller, config)?;
+    let mut limits = *servo.limits();
+    limits.watchdog_s = args.watchdog_ms * 1e-3;
+    servo.set_limits(limits);
+    // The loop runs on this thread: set it up once the log drain runs (started by
+    // `ServoLoop::new` at normal priority), so that it is moved off the loop's CPU rather than
+    // spawned onto it; calibration then already runs as the loop will.
+    if args.realtime || args.cpu.is_some() {
+        let report = puma_servo::rt::setup_loop_thread(&puma_servo::rt::LoopThreadOptions {
+            fifo_priority: args.realtime.then_some(REALTIME_PRIORITY),
+            cpu: args.cpu,
+        })?;
+        for m in &report.messages {
+            eprintln!("puma: {m}");
+        }
+    }
+    servo
+        .calibrate(CalibrationOptions::default())
+        .context("calibration")?;
+    Ok(servo)
 }
 
-/// The servo loop on `arm` with `controller` and `config`, limits adjusted by `adjust`, powered
-/// up and calibrated (holding where the arm came to rest).
-pub fn calibrated_loop(
+/// The servo loop on `arm` with `controller` and `config`, not yet calibrated.
+fn new_loop(
     model: &Model,
     arm: SimulatedArm,
     controller: AnyController,
     config: ServoConfig,
-    adjust: impl FnOnce(&mut puma_servo::SafetyLimits),
 ) -> anyhow::Result<ServoLoop<SimulatedArm>> {
-    let mut servo = ServoLoop::new(
+    ServoLoop::new(
         arm,
         model.clone(),
         &IoConfig::puma560(),
         Box::new(controller),
         config,
     )
-    .context("starting the servo loop")?;
-    let mut limits = *servo.limits();
-    adjust(&mut limits);
-    servo.set_limits(limits);
-    servo
-        .calibrate(CalibrationOptions::default())
-        .context("calibration")?;
-    Ok(servo)
+    .context("starting the servo loop")
 }
 
 /// Longest the loop follows the arm after a fault before the run ends regardless (s).
@@ -398,6 +407,7 @@ pub fn servo_stats(
                 "max_consecutive_misses": t.max_consecutive_misses,
                 "skipped_deadlines": t.skipped_deadlines,
                 "realtime": args.realtime,
+                "cpu": args.cpu,
                 "controller": status.controller,
                 "motion": motion,
                 "state": state.name(),
