@@ -52,7 +52,8 @@ pub struct MotionStats {
 }
 
 impl MotionStats {
-    pub(crate) fn empty() -> Self {
+    /// No motion yet: nothing accumulated (margins infinite until the first tick).
+    pub fn empty() -> Self {
         Self {
             motion_id: 0,
             active: false,

@@ -25,8 +25,8 @@ pub struct TimingFigures {
 /// Limit margins reached.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MotionMargins {
-    /// Smallest distance to a soft joint limit (rad).
-    pub position_rad: [f64; N_JOINTS],
+    /// Smallest distance to a soft joint limit (rad); null when the motion ran no tick.
+    pub position_rad: Option<[f64; N_JOINTS]>,
     /// Largest speed / velocity limit.
     pub velocity_fraction: [f64; N_JOINTS],
     /// Largest torque / torque limit.

@@ -379,8 +379,9 @@ pub struct MotionReport {
     pub peak_torque_nm: [f64; N_JOINTS],
     /// `int |tau . qd| dt` (J).
     pub energy_j: f64,
-    /// Smallest distance to a soft joint limit (rad).
-    pub min_position_margin_rad: [f64; N_JOINTS],
+    /// Smallest distance to a soft joint limit (rad); null before the motion's first tick
+    /// (no distance measured yet: not "at the limit").
+    pub min_position_margin_rad: Option<[f64; N_JOINTS]>,
     /// Largest |qd| / velocity limit.
     pub max_velocity_fraction: [f64; N_JOINTS],
     /// Largest |tau| / torque limit.
@@ -420,13 +421,7 @@ impl From<&MotionStats> for MotionReport {
             rms_torque_nm: m.rms_torque_nm(),
             peak_torque_nm: m.max_torque_nm,
             energy_j: m.energy_j,
-            min_position_margin_rad: m.min_position_margin_rad.map(|v| {
-                if v.is_finite() {
-                    v
-                } else {
-                    0.0
-                }
-            }),
+            min_position_margin_rad: (m.ticks > 0).then_some(m.min_position_margin_rad),
             max_velocity_fraction: m.max_velocity_fraction,
             max_torque_fraction: m.max_torque_fraction,
             max_lateness_us: m.max_lateness_us,
@@ -529,5 +524,25 @@ impl ArmState {
                 .map(|d| d.as_nanos())
                 .unwrap_or(0),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_motion_without_ticks_has_no_margin_rather_than_a_zero_one() {
+        let empty = MotionReport::from(&MotionStats::empty());
+        assert_eq!(empty.min_position_margin_rad, None);
+        let json = serde_json::to_value(&empty).unwrap();
+        assert!(json["min_position_margin_rad"].is_null());
+        let mut m = MotionStats::empty();
+        m.ticks = 1;
+        m.min_position_margin_rad = [0.5; N_JOINTS];
+        assert_eq!(
+            MotionReport::from(&m).min_position_margin_rad,
+            Some([0.5; N_JOINTS])
+        );
     }
 }
