@@ -20,6 +20,7 @@ fn ticks_do_not_allocate_or_free() {
         log: puma_servo::LogFiles {
             mcap: Some(dir.join("run.mcap")),
             csv: None,
+            ..Default::default()
         },
         ..ServoConfig::default()
     };

@@ -273,6 +273,7 @@ fn log_has_every_tick_in_mcap_and_csv() {
         log: LogFiles {
             mcap: Some(dir.join("run.mcap")),
             csv: Some(dir.join("run.csv")),
+            ..Default::default()
         },
         ..ServoConfig::default()
     };

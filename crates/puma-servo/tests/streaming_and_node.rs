@@ -191,6 +191,7 @@ fn motion_figures_agree_with_the_log() {
         log: LogFiles {
             mcap: None,
             csv: Some(dir.join("run.csv")),
+            ..Default::default()
         },
         ..ServoConfig::default()
     };
