@@ -17,6 +17,7 @@ use puma_model::{ArmParams, Model};
 mod bench;
 mod calibrate_cmd;
 mod experiment;
+mod log_cmd;
 mod model_cmd;
 mod plots;
 mod poses_cmd;
@@ -184,6 +185,11 @@ enum Command {
         /// little).
         #[arg(long)]
         quick: bool,
+    },
+    /// Read tick logs back: export to CSV, or summarise (records, missing ticks, bytes).
+    Log {
+        #[command(subcommand)]
+        command: log_cmd::LogCommand,
     },
 }
 
@@ -391,6 +397,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 print!("{}", bench::to_table(&timings));
             }
         }
+        Command::Log { command } => log_cmd::run(&command)?,
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -53,9 +53,15 @@ pub struct ControlArgs {
     /// Inject a simulator fault (see `puma calibrate --help`). Repeatable.
     #[arg(long, value_name = "FAULT", value_parser = crate::parse_fault)]
     pub inject: Vec<FaultSpec>,
-    /// Write the servo log (every tick) to DIR/run.mcap and DIR/run.csv.
+    /// Write the servo log (every tick) into DIR: run-000001.mcap, ... (compressed,
+    /// rotating; `puma log export-csv DIR` makes a CSV of it).
     #[arg(long, value_name = "DIR")]
     pub log_dir: Option<PathBuf>,
+    /// Also write DIR/run.csv (uncompressed, about 1 kB a tick, never rotated).
+    #[arg(long, requires = "log_dir")]
+    pub csv: bool,
+    #[command(flatten)]
+    pub log_options: crate::log_cmd::LogOptions,
     /// Stop a trajectory when the commanding node's heartbeat is silent this long (ms).
     #[arg(long, default_value_t = 250.0)]
     pub heartbeat_timeout_ms: f64,
@@ -129,7 +135,7 @@ fn start_arm(model: &Model, args: &ControlArgs) -> anyhow::Result<Arc<LocalArm>>
             Some(dir) => {
                 std::fs::create_dir_all(dir)
                     .with_context(|| format!("creating {}", dir.display()))?;
-                LogFiles::in_dir(dir)
+                args.log_options.files(dir, args.csv)?
             }
             None => LogFiles::default(),
         },
@@ -163,12 +169,7 @@ fn finish_control(control: ControlNode) -> anyhow::Result<()> {
                 "final_state": summary.last_status.state.name(),
             })
         );
-        if summary.log.dropped > 0 {
-            eprintln!(
-                "puma: {} log records were dropped (the disk did not keep up)",
-                summary.log.dropped
-            );
-        }
+        crate::log_cmd::warn(&summary.log);
     }
     Ok(())
 }

@@ -34,9 +34,12 @@ pub struct ArmArgs {
     /// The watchdog trips after the loop has missed its deadlines for this long in a row (ms).
     #[arg(long, default_value_t = 20.0)]
     pub watchdog_ms: f64,
-    /// Write the tick log (run.mcap and run.csv) into this folder.
+    /// Write the tick log into this folder: run-000001.mcap, ... (compressed, rotating) and
+    /// run.csv.
     #[arg(long, value_name = "DIR")]
     pub log: Option<PathBuf>,
+    #[command(flatten)]
+    pub log_options: crate::log_cmd::LogOptions,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -69,7 +72,7 @@ fn start(model: &Model, args: &ArmArgs) -> anyhow::Result<ServoLoop<SimulatedArm
         rate_hz: args.rate,
         realtime: args.realtime,
         log: match &args.log {
-            Some(dir) => LogFiles::in_dir(dir),
+            Some(dir) => args.log_options.files(dir, true)?,
             None => LogFiles::default(),
         },
         ..ServoConfig::default()
@@ -164,15 +167,11 @@ fn finish(
             timing.ticks, timing.rate_hz, timing.deadline_misses, timing.lateness_p50_us,
             timing.lateness_p99_us, timing.lateness_max_us, timing.compute_p99_us
         );
-        if let Some(p) = &log.mcap {
-            println!(
-                "log: {} ({} records, {} dropped)",
-                p.display(),
-                log.written,
-                log.dropped
-            );
+        if let Some(line) = crate::log_cmd::describe(&log) {
+            println!("{line}");
         }
     }
+    crate::log_cmd::warn(&log);
     Ok(ok)
 }
 
@@ -347,6 +346,7 @@ pub fn servo_stats(
                 "motion": motion,
                 "state": state.name(),
                 "log_dropped": log.dropped,
+                "log": log,
             })
         );
     } else {
@@ -367,7 +367,11 @@ pub fn servo_stats(
         if let Some(f) = fault {
             println!("fault: {} ({f})", f.name());
         }
+        if let Some(line) = crate::log_cmd::describe(&log) {
+            println!("{line}");
+        }
     }
+    crate::log_cmd::warn(&log);
     Ok(ok)
 }
 

@@ -594,9 +594,25 @@ fn killing_the_task_node_mid_motion_stops_the_arm_and_a_restarted_node_reattache
         summary["timing"]["ticks"].as_u64().unwrap(),
         "{summary}"
     );
-    let csv = std::fs::read_to_string(log_dir.join("run.csv")).unwrap();
-    assert_eq!(csv.lines().count() as u64, written + 1);
-    assert!(csv.contains(",stopping,"), "the stop is in the log");
+    // The compressed MCAP series read back: every tick once, the stop among them.
+    let files = puma_servo::log::log_files(&log_dir).unwrap();
+    let table = puma_servo::log::read_mcaps(&files).unwrap();
+    assert_eq!(table.rows.len() as u64, written);
+    let (tick, state) = (
+        table.column("tick").unwrap(),
+        table.column("state").unwrap(),
+    );
+    let first = table.rows[0][tick].as_f64().unwrap();
+    for (i, row) in table.rows.iter().enumerate() {
+        assert_eq!(row[tick].as_f64(), Some(first + i as f64), "record {i}");
+    }
+    assert!(
+        table
+            .rows
+            .iter()
+            .any(|r| r[state].to_string() == "stopping"),
+        "the stop is in the log"
+    );
     let _ = std::fs::remove_dir_all(&log_dir);
 }
 
