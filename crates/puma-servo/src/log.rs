@@ -1,6 +1,6 @@
 //! The tick log. Every tick's record goes into a bounded lock-free ring (`ring`); a
 //! non-real-time thread drains it (`drain`) to MCAP (`mcap_out`: zstd-compressed chunks of CDR
-//! messages with their ROS 2 message definition as schema, which Foxglove Studio decodes
+//! messages (floats as `float32` but the arm time) with their ROS 2 message definition as schema, which Foxglove Studio decodes
 //! without plugins; optionally rotating by size with retention limits) and optionally CSV
 //! (`csv_out`). The record's layout is derived once from `TickRecord` (`columns`); `read`
 //! brings logs back. Every record is accounted for: written, dropped when the ring is full, or
@@ -75,12 +75,13 @@ pub struct LogDrain {
 /// the thread and in the summary.
 pub fn log_ring(capacity: usize, files: LogFiles) -> std::io::Result<(LogProducer, LogDrain)> {
     let layout = Layout::of(&TickRecord::default()).map_err(std::io::Error::other)?;
+    let stored = Layout::stored(&TickRecord::default()).map_err(std::io::Error::other)?;
     let mcap = match &files.mcap {
         Some(path) => Some(McapOut::new(
             path,
             files.rotation,
             files.compression,
-            &layout,
+            &stored,
         )?),
         None => None,
     };

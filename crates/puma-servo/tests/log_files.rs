@@ -49,29 +49,34 @@ fn record(k: u64) -> TickRecord {
     r
 }
 
+/// `v` as the MCAP stores it: `float32` (all floats but the arm time).
+fn f32_of(v: f64) -> f64 {
+    v as f32 as f64
+}
+
 /// Checks a decoded row against the record, field by field, from the column names.
 fn assert_row(table: &puma_servo::log::LogTable, row: usize, r: &TickRecord) {
     let cell = |name: &str| table.rows[row][table.column(name).unwrap()].clone();
     let num = |name: &str| cell(name).as_f64().unwrap();
     assert_eq!(num("tick"), r.tick as f64, "row {row}");
-    assert_eq!(num("t_s"), r.t_s);
+    assert_eq!(num("t_s"), r.t_s, "the arm time is kept exactly");
     assert_eq!(cell("state").to_string(), r.state);
     assert_eq!(cell("controller").to_string(), r.controller);
     assert_eq!(cell("fault").to_string(), r.fault);
-    assert_eq!(num("lateness_us"), r.lateness_us);
-    assert_eq!(num("compute_us"), r.compute_us);
+    assert_eq!(num("lateness_us"), f32_of(r.lateness_us));
+    assert_eq!(num("compute_us"), f32_of(r.compute_us));
     for j in 0..6 {
         let n = j + 1;
-        assert_eq!(num(&format!("q_des{n}")), r.q_des[j]);
-        assert_eq!(num(&format!("qd_des{n}")), r.qd_des[j]);
-        assert_eq!(num(&format!("qdd_des{n}")), r.qdd_des[j]);
-        assert_eq!(num(&format!("q{n}")), r.q[j]);
-        assert_eq!(num(&format!("qd{n}")), r.qd[j]);
-        assert_eq!(num(&format!("qdd{n}")), r.qdd[j]);
-        assert_eq!(num(&format!("error{n}")), r.error[j]);
-        assert_eq!(num(&format!("tau{n}")), r.tau[j]);
+        assert_eq!(num(&format!("q_des{n}")), f32_of(r.q_des[j]));
+        assert_eq!(num(&format!("qd_des{n}")), f32_of(r.qd_des[j]));
+        assert_eq!(num(&format!("qdd_des{n}")), f32_of(r.qdd_des[j]));
+        assert_eq!(num(&format!("q{n}")), f32_of(r.q[j]));
+        assert_eq!(num(&format!("qd{n}")), f32_of(r.qd[j]));
+        assert_eq!(num(&format!("qdd{n}")), f32_of(r.qdd[j]));
+        assert_eq!(num(&format!("error{n}")), f32_of(r.error[j]));
+        assert_eq!(num(&format!("tau{n}")), f32_of(r.tau[j]));
         assert_eq!(num(&format!("dac{n}")), r.dac[j] as f64);
-        assert_eq!(num(&format!("external_nm{n}")), r.external_nm[j]);
+        assert_eq!(num(&format!("external_nm{n}")), f32_of(r.external_nm[j]));
     }
 }
 
@@ -141,7 +146,7 @@ fn a_compressed_mcap_reads_back_record_by_record_with_the_mcap_crate() {
         assert_eq!(schema.name, "puma_msgs/msg/ServoTick");
         assert!(std::str::from_utf8(&schema.data)
             .unwrap()
-            .contains("float64[6] external_nm\n"));
+            .contains("float32[6] external_nm\n"));
         let mut count = 0u64;
         for (k, m) in mcap::MessageStream::new(&bytes).unwrap().enumerate() {
             let m = m.unwrap();

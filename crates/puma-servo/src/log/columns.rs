@@ -366,6 +366,99 @@ impl Cell {
     }
 }
 
+/// Fields the MCAP keeps as `float64`; every other `f64` is stored as `float32`. Seven
+/// significant digits are far finer than what the loop measures (3e-7 rad at 5 rad against the
+/// encoders' 6e-5 rad; 1e-6 of a torque) and halve what the floats cost on disk; the arm time
+/// needs all its digits (nanoseconds after hours).
+pub const FULL_PRECISION: &[&str] = &["t_s"];
+
+fn stored(field: &str, kind: Kind, narrow: bool) -> Kind {
+    if narrow && kind == Kind::F64 && !FULL_PRECISION.contains(&field) {
+        Kind::F32
+    } else {
+        kind
+    }
+}
+
+impl Layout {
+    /// The layout the MCAP stores for `sample`'s type: as [`Layout::of`], with the `f64`
+    /// fields outside [`FULL_PRECISION`] as `f32`.
+    pub fn stored<T: Serialize>(sample: &T) -> Result<Layout, LayoutError> {
+        let mut layout = Layout::of(sample)?;
+        for f in &mut layout.fields {
+            f.kind = stored(&f.name, f.kind, true);
+        }
+        Ok(layout)
+    }
+}
+
+/// Appends `record` to `out` in little-endian CDR (no encapsulation header; alignment counted
+/// from where the record starts), narrowing floats as [`Layout::stored`] says when `narrow`.
+pub fn encode_cdr<T: Serialize>(
+    record: &T,
+    narrow: bool,
+    out: &mut Vec<u8>,
+) -> Result<(), LayoutError> {
+    struct Cdr<'o> {
+        out: &'o mut Vec<u8>,
+        start: usize,
+        narrow: bool,
+    }
+    impl Cdr<'_> {
+        fn align(&mut self, size: usize) {
+            while (self.out.len() - self.start) % size != 0 {
+                self.out.push(0);
+            }
+        }
+    }
+    impl Sink for Cdr<'_> {
+        fn scalar(
+            &mut self,
+            field: &'static str,
+            _: Option<usize>,
+            kind: Kind,
+            value: Scalar<'_>,
+        ) -> Result<(), LayoutError> {
+            let kind = stored(field, kind, self.narrow);
+            self.align(kind.cdr_size());
+            match (kind, value) {
+                (Kind::Bool, Scalar::Bool(v)) => self.out.push(v as u8),
+                (Kind::I8, Scalar::Int(v)) => self.out.push(v as i8 as u8),
+                (Kind::I16, Scalar::Int(v)) => self.out.extend((v as i16).to_le_bytes()),
+                (Kind::I32, Scalar::Int(v)) => self.out.extend((v as i32).to_le_bytes()),
+                (Kind::I64, Scalar::Int(v)) => self.out.extend(v.to_le_bytes()),
+                (Kind::U8, Scalar::UInt(v)) => self.out.push(v as u8),
+                (Kind::U16, Scalar::UInt(v)) => self.out.extend((v as u16).to_le_bytes()),
+                (Kind::U32, Scalar::UInt(v)) => self.out.extend((v as u32).to_le_bytes()),
+                (Kind::U64, Scalar::UInt(v)) => self.out.extend(v.to_le_bytes()),
+                (Kind::F32, Scalar::F32(v)) => self.out.extend(v.to_le_bytes()),
+                (Kind::F32, Scalar::F64(v)) => self.out.extend((v as f32).to_le_bytes()),
+                (Kind::F64, Scalar::F64(v)) => self.out.extend(v.to_le_bytes()),
+                (Kind::Str, Scalar::Str(v)) => {
+                    // Length with the terminating NUL, then the bytes and the NUL.
+                    let n = u32::try_from(v.len() + 1).map_err(|_| {
+                        LayoutError(format!("field {field}: string too long for CDR"))
+                    })?;
+                    self.out.extend(n.to_le_bytes());
+                    self.out.extend(v.as_bytes());
+                    self.out.push(0);
+                }
+                (k, v) => {
+                    return Err(LayoutError(format!(
+                        "field {field}: value {v:?} does not match its type {k:?}"
+                    )))
+                }
+            }
+            Ok(())
+        }
+    }
+    let start = out.len();
+    record.serialize(Flat {
+        sink: &mut Cdr { out, start, narrow },
+        at: At::Top,
+    })
+}
+
 /// Writes one CSV row of `record` (values in column order, comma-separated, newline-ended).
 /// Strings are written as they are: the loop's names hold no commas or newlines.
 pub fn write_csv_row<T: Serialize>(w: &mut impl Write, record: &T) -> std::io::Result<()> {
@@ -648,6 +741,35 @@ mod tests {
         // A truncated message is an error naming the field.
         let err = layout.decode_cdr(&data[..100]).unwrap_err();
         assert!(err.0.contains("ends inside field"), "{err}");
+    }
+
+    #[test]
+    fn the_cdr_encoder_matches_the_cdr_encoding_crate_byte_for_byte() {
+        let mut r = TickRecord {
+            tick: 77,
+            t_s: 3.000001,
+            state: "stopping",
+            controller: "pd",
+            fault: "following-error",
+            ..TickRecord::default()
+        };
+        r.qd[4] = 1.0 / 3.0;
+        r.dac[0] = 5;
+        let mut ours = Vec::new();
+        encode_cdr(&r, false, &mut ours).unwrap();
+        let theirs = cdr_encoding::to_vec::<_, byteorder::LittleEndian>(&r).unwrap();
+        assert_eq!(ours, theirs);
+        // Narrowed: the stored layout decodes it, floats at f32 precision, t_s exact.
+        let mut data = vec![0, 1, 0, 0];
+        encode_cdr(&r, true, &mut data).unwrap();
+        let layout = Layout::stored(&r).unwrap();
+        let cells = layout.decode_cdr(&data).unwrap();
+        let names = layout.column_names();
+        let get = |n: &str| &cells[names.iter().position(|c| c == n).unwrap()];
+        assert_eq!(get("t_s"), &Cell::F64(3.000001));
+        assert_eq!(get("qd5"), &Cell::F32(1.0 / 3.0));
+        assert_eq!(get("fault"), &Cell::Str("following-error".into()));
+        assert!(data.len() < theirs.len() * 2 / 3, "{} bytes", data.len());
     }
 
     #[test]

@@ -14,7 +14,7 @@ use std::sync::{Arc, Mutex};
 
 use serde::Serialize;
 
-use super::columns::Layout;
+use super::columns::{encode_cdr, Layout};
 
 /// Topic of the tick messages.
 pub const TOPIC: &str = "/puma/servo/tick";
@@ -315,24 +315,25 @@ impl McapOut {
         }
         let file = self.open.as_mut().expect("opened above");
         // CDR with the 4-byte little-endian encapsulation header ROS 2 and Foxglove expect.
+        // (Our encoder, not the cdr-encoding crate's, because it narrows floats by field name;
+        // a unit test checks the two agree byte for byte without narrowing.)
         self.buf.clear();
         self.buf.extend_from_slice(&[0, 1, 0, 0]);
-        let written =
-            cdr_encoding::to_writer::<_, byteorder::LittleEndian, _>(&mut self.buf, record)
-                .map_err(std::io::Error::other)
-                .and_then(|()| {
-                    file.writer
-                        .write_to_known_channel(
-                            &mcap::records::MessageHeader {
-                                channel_id: file.channel,
-                                sequence: self.sequence,
-                                log_time: time_ns,
-                                publish_time: time_ns,
-                            },
-                            &self.buf,
-                        )
-                        .map_err(|e| mcap_error(e, &file.path))
-                });
+        let written = encode_cdr(record, true, &mut self.buf)
+            .map_err(std::io::Error::other)
+            .and_then(|()| {
+                file.writer
+                    .write_to_known_channel(
+                        &mcap::records::MessageHeader {
+                            channel_id: file.channel,
+                            sequence: self.sequence,
+                            log_time: time_ns,
+                            publish_time: time_ns,
+                        },
+                        &self.buf,
+                    )
+                    .map_err(|e| mcap_error(e, &file.path))
+            });
         let written = written.and_then(|()| match file.take_error() {
             Some(e) => Err(with_path(e, "writing", &file.path)),
             None => Ok(()),
