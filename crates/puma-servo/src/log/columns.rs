@@ -406,7 +406,7 @@ pub fn encode_cdr<T: Serialize>(
     }
     impl Cdr<'_> {
         fn align(&mut self, size: usize) {
-            while (self.out.len() - self.start) % size != 0 {
+            while !(self.out.len() - self.start).is_multiple_of(size) {
                 self.out.push(0);
             }
         }
