@@ -390,6 +390,7 @@ fn after_a_fault_the_log_goes_on_until_the_arm_is_at_rest() {
         log: LogFiles {
             mcap: None,
             csv: Some(dir.join("run.csv")),
+            ..Default::default()
         },
         ..ServoConfig::default()
     };

@@ -26,6 +26,7 @@ fn logging_config(dir: &std::path::Path) -> ServoConfig {
         log: LogFiles {
             mcap: Some(dir.join("run.mcap")),
             csv: None,
+            ..Default::default()
         },
         ..ServoConfig::default()
     }
