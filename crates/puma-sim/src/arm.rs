@@ -10,7 +10,7 @@ use puma_model::{ArmParams, JointVector, Model, Payload};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::config::PlantConfig;
+use crate::config::{PlantConfig, PlantConfigError};
 use crate::faults::{FaultKind, FaultSpec};
 use crate::plant::{Drive, Plant, PlantState};
 
@@ -274,6 +274,27 @@ impl SimulatedArm {
     /// total length (s).
     pub fn stalls_absorbed(&self) -> (u64, f64) {
         (self.stalls_absorbed, self.stall_absorbed_ns as f64 * 1e-9)
+    }
+
+    /// Sets the size of the `collision` fault for this arm: the external torque as a fraction of
+    /// the joint's maximum motor torque (the plant file's `collision_torque_fraction`, 0.4 by
+    /// default), for collisions applied from now on. A fraction that is not a finite number in
+    /// `[0, 10]` is refused and the size kept.
+    pub fn set_collision_torque_fraction(&mut self, fraction: f64) -> Result<(), PlantConfigError> {
+        if !(fraction.is_finite() && (0.0..=10.0).contains(&fraction)) {
+            return Err(PlantConfigError::OutOfRange {
+                field: "collision_torque_fraction".into(),
+                value: fraction,
+                expected: "must be a number between 0 and 10",
+            });
+        }
+        self.config.collision_torque_fraction = fraction;
+        Ok(())
+    }
+
+    /// The size of the `collision` fault: the fraction of each joint's maximum motor torque.
+    pub fn collision_torque_fraction(&self) -> f64 {
+        self.config.collision_torque_fraction
     }
 
     /// Injects a fault now (at the current simulated time), as `--inject` would have at this

@@ -434,3 +434,37 @@ fn hard_stop_holds_a_joint_driven_into_it() {
     assert!(a.true_q()[3] > stop - 0.01, "the joint reached the stop");
     assert!(a.plant().state().qd[3].abs() < 0.05);
 }
+
+#[test]
+fn collision_size_is_set_per_arm_and_bad_sizes_are_refused() {
+    // The velocity a collision takes off in 0.2 s scales with its size: against the free run,
+    // half the default torque loses about half the speed (friction is the same in all three).
+    let out_free = {
+        let free = arm_with(&[]);
+        moving_outputs(&free, 0, 40.0)
+    };
+    let lost = |fraction: Option<f64>| {
+        let mut free = arm_with(&[]);
+        let mut hit = arm_with(&["collision:1@0.2"]);
+        if let Some(f) = fraction {
+            hit.set_collision_torque_fraction(f).unwrap();
+            assert_eq!(hit.collision_torque_fraction(), f);
+        }
+        run_for(&mut free, &out_free, 0.4);
+        run_for(&mut hit, &out_free, 0.4);
+        free.plant().state().qd[0] - hit.plant().state().qd[0]
+    };
+    let default = lost(None);
+    let half = lost(Some(0.2));
+    assert!(default > 0.05, "default collision took off {default} rad/s");
+    assert!(
+        (half / default - 0.5).abs() < 0.1,
+        "half-size collision took off {half} rad/s against {default}"
+    );
+    let mut arm = arm_with(&[]);
+    for bad in [f64::NAN, -0.1, 11.0] {
+        let e = arm.set_collision_torque_fraction(bad).unwrap_err();
+        assert!(e.to_string().contains("collision_torque_fraction"), "{e}");
+    }
+    assert_eq!(arm.collision_torque_fraction(), 0.4);
+}
