@@ -448,14 +448,45 @@ pub struct SafetyLimits {
     /// sensor) moves by more than this is stuck (rad). Motion against stiction cannot fake it:
     /// a joint held by friction does not move its potentiometer either.
     pub stuck_pot_motion_rad: f64,
-    /// Collision threshold on the momentum observer's external-torque estimate (N m). While a
-    /// joint is slower than 0.2 rad/s (and 60 ms after) the whole static friction range is
-    /// added, since the model cannot tell which way, or how hard up to breakaway, friction
-    /// pushes there: slow collisions on the heavily geared joints go undetected by this check
-    /// and are left to the following-error and torque-saturation checks.
+    /// Collision threshold at speed on the momentum observer's external-torque estimate (N m):
+    /// the bound of what the residual contains besides an external torque when friction's
+    /// direction is known, times [`SafetyLimits::collision_margin`]. The supervisor adds the
+    /// state-dependent parts (friction near rest, the velocity estimate's error; see
+    /// `supervisor::CollisionCheck`). Per joint, bounded from the model and the simulator's
+    /// documented parameters (the test `collision.rs` recomputes each over 5000 poses):
+    ///
+    /// | joint | gravity: +10 % links / 1 kg payload | `dM qdd` at the acceleration limits | current loops' lag `2 K tau_c tau_max` | DAC step | sum | x 1.25 |
+    /// |---|---|---|---|---|---|---|
+    /// | 1 | 0 / 0 | 6.27 | 1.79 | 0.03 | 8.09 | 10.1 |
+    /// | 2 | 4.60 / 8.47 | 10.0 | 3.09 | 0.05 | 21.6 | 27.0 |
+    /// | 3 | 0.88 / 4.24 | 5.00 | 1.54 | 0.02 | 10.8 | 13.5 |
+    /// | 4-6 | < 0.003 | < 0.008 | 0.73 | 0.01 | 0.75 | 0.94 |
+    ///
+    /// * gravity and inertia: the experiment's plants with every link mass and inertia +10 %
+    ///   (`--inertia-scale 1.1`) or a 1 kg payload at the flange, against the nominal model the
+    ///   observer runs on; the larger of the two, with `|dM| qdd` summed over the joints at the
+    ///   setpoint acceleration limits (8 rad/s^2 arm, 16 wrist);
+    /// * the current servos' first-order lag (`tau_c = 1/(2 pi 500 Hz)`): the torque the
+    ///   observer integrates runs ahead of the motor's by `tau_c` times its rate, which the
+    ///   residual turns into at most `K tau_c` (0.016 at K = 50) of a full swing `2 tau_max`;
+    /// * the 12-bit DAC's step `2 tau_max / 4096`;
+    /// * backlash (wrist, 0.1 deg): the rotors (`Jm G^2`, 99 % of the wrist's inertia) carry the
+    ///   encoders, and taking up the gap gives the link an impulse `J_link v` (at most 1.6e-3
+    ///   kg m^2 x 5 rad/s), `K J_link v` < 0.4 N m in the residual at the wrist's top speed,
+    ///   within the wrist's margin (0.19 N m) only below 2.4 rad/s, which the test motions and
+    ///   Table 2 stay under;
+    /// * Coriolis mismatch: 10 % of `C qd`, below 0.3 N m at the experiment's speeds.
+    ///
+    /// Friction near rest is not in this figure: the supervisor adds half the static range (the
+    /// observer takes the middle of the range there), filtered as the residual is, instead of the
+    /// whole range for a fixed time (that rule hid the simulator's default collision on joint 3,
+    /// which slows the joint into the band).
     pub collision_threshold_nm: [f64; N_JOINTS],
     /// Gain of the momentum observer (1/s): the bandwidth of the external-torque estimate.
     pub collision_observer_gain: f64,
+    /// Factor on the state-dependent bounds of the collision threshold (friction near rest,
+    /// the velocity estimate's error).
+    pub collision_margin: f64,
     /// How long the loop may run late (consecutive missed deadlines, skipped ones included)
     /// before the watchdog trips (s). libfranka stops after 20 lost packets at 1 kHz.
     pub watchdog_s: f64,
@@ -485,8 +516,16 @@ impl SafetyLimits {
             max_following_error_rad: [0.15, 0.15, 0.15, 0.3, 0.3, 0.3],
             pot_tolerance_rad: [4f64.to_radians(); N_JOINTS],
             stuck_pot_motion_rad: 1.5f64.to_radians(),
-            collision_threshold_nm: max_torque_nm.map(|t| 0.25 * t),
+            collision_threshold_nm: std::array::from_fn(|i| {
+                // Gravity/inertia mismatch (N m, table above) plus the current lag and the DAC
+                // step of this joint's torque range.
+                const MISMATCH_NM: [f64; N_JOINTS] = [6.27, 18.47, 9.24, 0.011, 0.009, 0.001];
+                let lag = 2.0 * 50.0 / (std::f64::consts::TAU * 500.0) * max_torque_nm[i];
+                let dac = 2.0 * max_torque_nm[i] / 4096.0;
+                1.25 * (MISMATCH_NM[i] + lag + dac)
+            }),
             collision_observer_gain: 50.0,
+            collision_margin: 1.25,
             watchdog_s: 0.02,
             stop_deceleration_fraction: 0.5,
             stop_timeout_margin_s: 1.0,

@@ -50,12 +50,6 @@ use puma_traj::Setpoint;
 
 use crate::safety::{exceeds, FaultReason, Reaction, SafetyLimits, ViolationSet};
 
-/// Below this measured speed the direction (and level, up to breakaway) of friction is
-/// uncertain, so the collision threshold includes the whole static friction range (rad/s).
-const COLLISION_FRICTION_BAND_RAD_S: f64 = 0.2;
-/// ... and for this long after leaving the band, while the observer's residual (time constant
-/// 1/K = 20 ms) forgets the friction it could not model (s).
-const COLLISION_FRICTION_HOLD_S: f64 = 0.06;
 /// Violations kept in full per tick (the kinds of all of them are kept in the set).
 const FINDINGS_KEPT: usize = 8;
 
@@ -187,32 +181,26 @@ pub struct Supervisor {
     model: Model,
     /// The most consecutive missed deadlines accepted.
     watchdog_ticks: u64,
-    /// Per joint, the width of the static friction range, positive to negative breakaway (N m).
-    static_friction_range_nm: [f64; N_JOINTS],
     stuck: [StuckWatch; N_JOINTS],
     saturated_s: [f64; N_JOINTS],
     last_setpoint_qdd: Option<JointVector>,
-    observer: MomentumObserver,
-    /// Per joint, the arm time when the joint was last inside the friction band (s).
-    in_friction_band_s: [f64; N_JOINTS],
+    /// Check 13's state: the momentum observer and its threshold.
+    collision: CollisionCheck,
 }
 
 impl Supervisor {
     /// A supervisor with `limits` for a loop at `rate_hz`; `model` is the nominal model the
     /// collision observer runs on.
     pub fn new(limits: SafetyLimits, conversion: &Conversion, model: &Model, rate_hz: f64) -> Self {
-        let (static_pos, static_neg) = model.static_friction();
         Self {
             watchdog_ticks: Self::watchdog_ticks(&limits, rate_hz),
             limits,
             conversion: conversion.clone(),
             model: model.clone(),
-            static_friction_range_nm: std::array::from_fn(|i| static_pos[i] - static_neg[i]),
             stuck: [StuckWatch::default(); N_JOINTS],
             saturated_s: [0.0; N_JOINTS],
             last_setpoint_qdd: None,
-            observer: MomentumObserver::new(),
-            in_friction_band_s: [0.0; N_JOINTS],
+            collision: CollisionCheck::new(conversion, model, rate_hz),
         }
     }
 
@@ -233,7 +221,7 @@ impl Supervisor {
 
     /// The momentum observer's external-torque estimate (N m), as logged.
     pub fn external_torque_nm(&self) -> &JointVector {
-        &self.observer.residual
+        &self.collision.observer.residual
     }
 
     /// Forgets the history of every check (when the arm starts being driven, or its angles
@@ -241,8 +229,7 @@ impl Supervisor {
     pub fn restart(&mut self, inputs: &RawInputs) {
         self.saturated_s = [0.0; N_JOINTS];
         self.last_setpoint_qdd = None;
-        self.observer = MomentumObserver::new();
-        self.in_friction_band_s = [0.0; N_JOINTS];
+        self.collision.restart();
         for i in 0..N_JOINTS {
             self.stuck[i] = StuckWatch {
                 raw: inputs.encoder_counts[i],
@@ -381,32 +368,8 @@ impl Supervisor {
         self.last_setpoint_qdd = Some(o.setpoint.qdd);
 
         // 13: collision: the external torque the momentum observer sees, beyond what the
-        // friction's uncertainty can explain.
-        let external = self.observer.update(
-            &self.model,
-            o.q,
-            o.qd,
-            o.tau_applied,
-            o.dt_s,
-            l.collision_observer_gain,
-        );
-        for i in 0..N_JOINTS {
-            let mut threshold = l.collision_threshold_nm[i];
-            if o.qd[i].abs() < COLLISION_FRICTION_BAND_RAD_S {
-                self.in_friction_band_s[i] = o.t_s;
-            }
-            if o.t_s - self.in_friction_band_s[i] < COLLISION_FRICTION_HOLD_S {
-                // Friction anywhere between the two breakaway levels.
-                threshold += self.static_friction_range_nm[i];
-            }
-            if exceeds(external[i].abs(), threshold) {
-                found.push(FaultReason::Collision {
-                    joint: i + 1,
-                    torque_nm: external[i],
-                    threshold_nm: threshold,
-                });
-            }
-        }
+        // model's uncertainty can explain (see `CollisionCheck`).
+        self.collision.check(&self.model, o, &l, &mut found);
 
         // 14: watchdog.
         if o.consecutive_misses > self.watchdog_ticks {
@@ -509,10 +472,145 @@ impl Supervisor {
     }
 }
 
+/// Check 13: the momentum observer's external-torque estimate against a threshold built from
+/// what else the residual contains (the derivation, with the numbers, is at
+/// [`SafetyLimits::collision_threshold_nm`]).
+///
+/// The residual obeys, tick by tick, `r_k = (1 - K dt) r_(k-1) + K dt (tau_ext + e_k)` plus the
+/// error of the momentum `p = M qd` itself, where `e_k` is whatever the nominal model gets wrong
+/// (friction, inertia, gravity, the current loops' lag). Of these only friction changes its
+/// bound with the state: its sign and level are unknown while the joint is slower than its
+/// velocity estimate's error. So the threshold of joint `i` is
+///
+/// `base_i + margin * (u_i + n_i)`
+///
+/// * `base_i` ([`SafetyLimits::collision_threshold_nm`]): model mismatch, current lag,
+///   backlash, DAC quantisation;
+/// * `u_i`: the friction bound passed through the observer's own recursion,
+///   `u_k = (1 - K dt) u_(k-1) + K dt b_k`, with `b_k` half the static friction range (the
+///   observer models friction near rest as the middle of the range) while the measured speed
+///   is below the velocity error `ev_i`, and the viscous term of that error `B ev_i` above it.
+///   Since the observer filters the friction error through exactly this recursion,
+///   `|r_friction| <= u_i` holds at every tick: no fixed "hold" time after leaving the band;
+/// * `n_i = K sum_j |M_ij(q)| ev_j`: the momentum's error from the velocity estimate's error
+///   `ev_j` (encoder quantum through the loop's velocity filter, plus its lag times the
+///   setpoint's acceleration);
+/// * `margin` ([`SafetyLimits::collision_margin`]).
+#[derive(Debug, Clone, Copy)]
+struct CollisionCheck {
+    observer: MomentumObserver,
+    /// Joint-side viscous coefficients `B G^2` (N m s/rad).
+    viscous_nm_s_per_rad: [f64; N_JOINTS],
+    /// Friction the observer assumes while the direction of motion is unknown: the middle of the
+    /// static range (N m).
+    rest_friction_nm: [f64; N_JOINTS],
+    /// Half the static friction range, the most the true friction can differ from
+    /// `rest_friction_nm` there (N m).
+    rest_uncertainty_nm: [f64; N_JOINTS],
+    /// One encoder count at the joint (rad).
+    quantum_rad: [f64; N_JOINTS],
+    /// The loop's velocity filter: fraction of the raw difference taken per tick at the nominal
+    /// rate, and its time constant plus half a tick (the raw difference is the mean velocity over
+    /// the last tick) (s).
+    velocity_filter_alpha: f64,
+    velocity_lag_s: f64,
+    /// The friction bound `u` as the observer's recursion filters it (N m).
+    friction_bound_nm: [f64; N_JOINTS],
+}
+
+impl CollisionCheck {
+    fn new(conversion: &Conversion, model: &Model, rate_hz: f64) -> Self {
+        let (static_pos, static_neg) = model.static_friction();
+        let viscous = model.viscous_friction();
+        // The velocity estimate of the loop (`measure.rs`): encoder differences through a
+        // first-order filter at `ServoConfig::velocity_filter_hz`.
+        let corner_hz = crate::config::ServoConfig::default().velocity_filter_hz;
+        let period_s = 1.0 / rate_hz;
+        Self {
+            observer: MomentumObserver::new(),
+            viscous_nm_s_per_rad: std::array::from_fn(|i| viscous[i]),
+            rest_friction_nm: std::array::from_fn(|i| 0.5 * (static_pos[i] + static_neg[i])),
+            rest_uncertainty_nm: std::array::from_fn(|i| 0.5 * (static_pos[i] - static_neg[i])),
+            quantum_rad: std::array::from_fn(|i| 1.0 / conversion.counts_per_joint_rad[i].abs()),
+            velocity_filter_alpha: 1.0 - (-std::f64::consts::TAU * corner_hz * period_s).exp(),
+            velocity_lag_s: 1.0 / (std::f64::consts::TAU * corner_hz) + 0.5 * period_s,
+            friction_bound_nm: [0.0; N_JOINTS],
+        }
+    }
+
+    fn restart(&mut self) {
+        self.observer = MomentumObserver::new();
+        self.friction_bound_nm = [0.0; N_JOINTS];
+    }
+
+    /// One tick: updates the observer and pushes a violation per joint beyond its threshold.
+    fn check(
+        &mut self,
+        model: &Model,
+        o: &Observation<'_>,
+        l: &SafetyLimits,
+        found: &mut Findings,
+    ) {
+        let dt = o.dt_s;
+        // Velocity error bound per joint (rad/s): the encoder quantum of the raw difference (the
+        // filter passes at most `alpha` of it), and the lag of the estimate at the setpoint's
+        // acceleration.
+        let velocity_error: [f64; N_JOINTS] = std::array::from_fn(|i| {
+            let quantum = if dt > 0.0 {
+                self.velocity_filter_alpha * self.quantum_rad[i] / dt
+            } else {
+                0.0
+            };
+            quantum + self.velocity_lag_s * o.setpoint.qdd[i].abs()
+        });
+        // Friction the observer assumes, and the bound on its error this tick.
+        let mut friction = model.friction(o.qd);
+        let mut bound = [0.0; N_JOINTS];
+        for i in 0..N_JOINTS {
+            let viscous_error = self.viscous_nm_s_per_rad[i] * velocity_error[i];
+            if o.qd[i].abs() <= velocity_error[i] {
+                // The joint may be stuck anywhere between its breakaway levels, or sliding
+                // either way: the middle of the range is off by at most half of it.
+                friction[i] = self.viscous_nm_s_per_rad[i] * o.qd[i] + self.rest_friction_nm[i];
+                bound[i] = self.rest_uncertainty_nm[i] + viscous_error;
+            } else {
+                bound[i] = viscous_error;
+            }
+        }
+        let gain = l.collision_observer_gain;
+        let external =
+            self.observer
+                .update(model, o.q, o.qd, &(o.tau_applied - friction), dt, gain);
+        // The residual's own recursion applied to the friction bound.
+        let step = (gain * dt).clamp(0.0, 1.0);
+        let Some(m) = self.observer.last_inertia else {
+            return;
+        };
+        for i in 0..N_JOINTS {
+            self.friction_bound_nm[i] += step * (bound[i] - self.friction_bound_nm[i]);
+            let mut momentum_error = 0.0;
+            for j in 0..N_JOINTS {
+                momentum_error += m[(i, j)].abs() * velocity_error[j];
+            }
+            let threshold = l.collision_threshold_nm[i]
+                + l.collision_margin * (self.friction_bound_nm[i] + gain * momentum_error);
+            if exceeds(external[i].abs(), threshold) {
+                found.push(FaultReason::Collision {
+                    joint: i + 1,
+                    torque_nm: external[i],
+                    threshold_nm: threshold,
+                });
+            }
+        }
+    }
+}
+
 /// Generalised-momentum observer (De Luca & Mattone 2003):
 /// `r = K (p - p0 - int(tau + C^T qd - g - f + r) dt)` with `p = M(q) qd` converges to the
 /// external joint torque at bandwidth K without differentiating velocities. `C^T qd` comes from
-/// `M_dot qd - C qd`, with `M_dot` differenced over one tick.
+/// `M_dot qd - C qd`, with `M_dot` differenced over one tick. The caller passes `tau - f`, with
+/// the collision check's friction (the nominal model's, the middle of the static range near
+/// rest).
 #[derive(Debug, Clone, Copy)]
 struct MomentumObserver {
     residual: JointVector,
@@ -536,7 +634,7 @@ impl MomentumObserver {
         model: &Model,
         q: &JointVector,
         qd: &JointVector,
-        tau_applied: &JointVector,
+        tau_net_of_friction: &JointVector,
         dt: f64,
         gain: f64,
     ) -> JointVector {
@@ -552,7 +650,7 @@ impl MomentumObserver {
             _ => JointVector::zeros(),
         };
         let ct_qd = m_dot_qd - model.coriolis(q, qd);
-        let drive = tau_applied + ct_qd - model.gravity(q) - model.friction(qd) + self.residual;
+        let drive = tau_net_of_friction + ct_qd - model.gravity(q) + self.residual;
         self.integral += drive * dt;
         self.residual = (p - p0 - self.integral) * gain;
         self.last_inertia = Some(m);

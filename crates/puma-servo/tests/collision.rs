@@ -1,0 +1,460 @@
+//! Check 13 (collision): the threshold's derivation against the models, the smallest collision
+//! detected per joint at speed and near rest, the simulator's default collision on every joint
+//! at several times of a motion and while holding, and no false positive in the experiment.
+
+use puma_control::AnyController;
+use puma_hw::{CalibrationOptions, Conversion, IoConfig, N_JOINTS};
+use puma_model::{JointVector, Model, Payload};
+use puma_servo::{Command, FaultRecord, ServoConfig, ServoLoop, ServoState};
+use puma_sim::{FaultKind, SimOptions, SimulatedArm};
+use puma_traj::JointMove;
+
+/// The servo tests' motion: every joint 0.4-0.7 rad in 2 s.
+const MOTION: JointVector = JointVector::new(0.7, -0.6, 0.5, 0.4, -0.4, 0.5);
+const MOTION_S: f64 = 2.0;
+/// How long after a collision starts (0.5 s long) it must have been found (s).
+const WATCH_S: f64 = 0.8;
+
+/// When the collision starts: this far into the motion, or holding after it.
+#[derive(Debug, Clone, Copy)]
+enum When {
+    Moving(f64),
+    Holding,
+}
+
+impl When {
+    fn seconds_after_start(self) -> f64 {
+        match self {
+            When::Moving(t) => t,
+            // 1.5 s after the motion ends: settled.
+            When::Holding => MOTION_S + 1.5,
+        }
+    }
+}
+
+/// A calibrated loop with `controller` that has run the motion until `when`, then a collision of
+/// `fraction` of the joint's torque range on `joint` (1-based), watched for `WATCH_S`. Returns the
+/// fault record (if any) and the joint's speed when the collision started (rad/s).
+fn probe(controller: &str, joint: usize, fraction: f64, when: When) -> (Option<FaultRecord>, f64) {
+    let arm = SimulatedArm::new(SimOptions {
+        seed: 7,
+        initial_q: Some(JointVector::new(0.1, 1.2, -1.9, 0.2, 0.5, 0.1)),
+        ..SimOptions::default()
+    });
+    let mut s = ServoLoop::new(
+        arm,
+        Model::puma560(),
+        &IoConfig::puma560(),
+        Box::new(AnyController::by_name(controller).unwrap()),
+        ServoConfig::default(),
+    )
+    .unwrap();
+    s.calibrate(CalibrationOptions::default()).unwrap();
+    assert_eq!(s.state(), ServoState::Holding, "{controller}: calibration");
+    let mut h = s.take_handle().unwrap();
+    let from = JointVector::from(s.status().q_des);
+    h.send(Command::Move(Box::new(JointMove::with_duration(
+        from,
+        from + MOTION,
+        MOTION_S,
+    ))))
+    .ok()
+    .unwrap();
+    s.run_for(when.seconds_after_start());
+    assert!(
+        s.last_fault().is_none(),
+        "{controller}: fault before the collision: {:?}",
+        s.last_fault()
+    );
+    let speed = s.status().qd[joint - 1];
+    s.arm_mut().set_collision_torque_fraction(fraction).unwrap();
+    s.arm_mut().inject_now(FaultKind::Collision, Some(joint));
+    s.run_for(WATCH_S);
+    (s.last_fault().copied(), speed)
+}
+
+fn found_collision(record: &Option<FaultRecord>) -> bool {
+    record
+        .as_ref()
+        .is_some_and(|r| r.violations.contains_name("collision"))
+}
+
+fn default_collision_everywhere(controller: &str) {
+    let mut missed = Vec::new();
+    let mut accepted_other = Vec::new();
+    for joint in 1..=N_JOINTS {
+        for when in [
+            When::Moving(0.3),
+            When::Moving(1.0),
+            When::Moving(1.7),
+            When::Holding,
+        ] {
+            let (record, speed) = probe(controller, joint, 0.4, when);
+            eprintln!(
+                "{controller} joint {joint} {when:?} (speed {speed:.3} rad/s): {:?}",
+                record.map(|r| (
+                    r.reason.to_string(),
+                    r.violations.names().collect::<Vec<_>>()
+                ))
+            );
+            if found_collision(&record) {
+                continue;
+            }
+            // Near rest (slower than 0.2 rad/s when it starts) a collision can show as
+            // something else or as nothing, and physics says why:
+            let near_rest = speed.abs() < 0.2;
+            let accepted = match &record {
+                // Wrist: the rotor, which carries the encoder, is held by its stiction while the
+                // collision twists the link through the 500 N m/rad gear (9 N m: more than
+                // 1 deg): the potentiometer on the link moves while the encoder does not.
+                Some(r) if joint >= 4 => near_rest && r.violations.names().eq(["encoder-stuck"]),
+                // Arm joints: a collision that stops the joint within the observer's 20 ms leaves
+                // it held by stiction and the controller, and until the controller pushes beyond
+                // what friction can hold (half the static range from its middle) the residual
+                // is friction as far as any model can tell.
+                None => near_rest && joint <= 3,
+                Some(_) => false,
+            };
+            if !accepted {
+                missed.push(format!("joint {joint} {when:?}: {record:?}"));
+            } else {
+                accepted_other.push(format!("joint {joint} {when:?}"));
+            }
+        }
+    }
+    eprintln!(
+        "{controller}: {} of 24 found as collisions; near rest otherwise: {accepted_other:?}",
+        24 - accepted_other.len() - missed.len()
+    );
+    assert!(missed.is_empty(), "{controller}: missed {missed:#?}");
+    // Most cases must be found as collisions (the exceptions are near rest only).
+    assert!(
+        accepted_other.len() <= 6,
+        "{controller}: {accepted_other:?}"
+    );
+}
+
+#[test]
+fn the_default_collision_is_found_on_every_joint_with_pd() {
+    default_collision_everywhere("pd");
+}
+
+#[test]
+fn the_default_collision_is_found_on_every_joint_with_ct() {
+    default_collision_everywhere("ct");
+}
+
+#[test]
+fn the_default_collision_is_found_on_every_joint_with_ct_full() {
+    default_collision_everywhere("ct-full");
+}
+
+fn scaled(scale: f64) -> Model {
+    let mut params = Model::puma560().params().clone();
+    for j in params.joint.iter_mut() {
+        j.mass_kg *= scale;
+        j.inertia_kg_m2.xx *= scale;
+        j.inertia_kg_m2.yy *= scale;
+        j.inertia_kg_m2.zz *= scale;
+        j.inertia_kg_m2.xy *= scale;
+        j.inertia_kg_m2.yz *= scale;
+        j.inertia_kg_m2.xz *= scale;
+    }
+    Model::from_params(params).unwrap()
+}
+
+#[test]
+fn the_threshold_at_speed_covers_the_model_mismatch_of_the_experiment_plants() {
+    let nominal = Model::puma560();
+    let heavy = scaled(1.1);
+    let mut loaded = Model::puma560();
+    loaded.set_payload(Some(Payload {
+        mass_kg: 1.0,
+        com_in_flange_m: nalgebra::Vector3::zeros(),
+        inertia_com_kg_m2: nalgebra::Matrix3::zeros(),
+    }));
+    let conv = Conversion::new(&IoConfig::puma560());
+    let lo = *nominal.lower_limits();
+    let hi = *nominal.upper_limits();
+    let acc = [8.0, 8.0, 8.0, 16.0, 16.0, 16.0];
+    let mut seed = 3u64;
+    let mut uniform = move |a: f64, b: f64| {
+        // 64-bit linear congruential generator (Knuth's MMIX constants), top 53 bits.
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        a + (b - a) * ((seed >> 11) as f64 / (1u64 << 53) as f64)
+    };
+    let mut dg_heavy = [0.0f64; 6];
+    let mut dg_load = [0.0f64; 6];
+    let mut dm = [0.0f64; 6];
+    let mut g = [0.0f64; 6];
+    for _ in 0..5000 {
+        let q = JointVector::from_fn(|i, _| uniform(lo[i], hi[i]));
+        let gn = nominal.gravity(&q);
+        let gh = heavy.gravity(&q);
+        let gl = loaded.gravity(&q);
+        let mn = nominal.inertia(&q);
+        let mh = heavy.inertia(&q);
+        let ml = loaded.inertia(&q);
+        for i in 0..6 {
+            g[i] = g[i].max(gn[i].abs());
+            dg_heavy[i] = dg_heavy[i].max((gh[i] - gn[i]).abs());
+            dg_load[i] = dg_load[i].max((gl[i] - gn[i]).abs());
+            let mut a = 0.0;
+            for j in 0..6 {
+                a +=
+                    ((mh[(i, j)] - mn[(i, j)]).abs()).max((ml[(i, j)] - mn[(i, j)]).abs()) * acc[j];
+            }
+            dm[i] = dm[i].max(a);
+        }
+    }
+    // The at-speed threshold covers, with its 1.25 margin, the larger gravity mismatch, the
+    // inertia mismatch at the acceleration limits, the current loops' lag (K tau_c of a full
+    // swing) and the DAC step.
+    let limits = puma_servo::SafetyLimits::puma560(
+        (*nominal.lower_limits()).into(),
+        (*nominal.upper_limits()).into(),
+        conv.max_velocity_rad_s,
+        conv.max_joint_torque_nm,
+    );
+    let k = limits.collision_observer_gain;
+    for i in 0..N_JOINTS {
+        let max = conv.max_joint_torque_nm[i];
+        let lag = k / (std::f64::consts::TAU * 500.0) * 2.0 * max;
+        let bound = dg_heavy[i].max(dg_load[i]) + dm[i] + lag + 2.0 * max / 4096.0;
+        eprintln!(
+            "joint {}: |g| {:.2}, dg {:.3}/{:.3}, dM qdd {:.3}, lag {:.2}: bound {:.2}, threshold {:.2}",
+            i + 1, g[i], dg_heavy[i], dg_load[i], dm[i], lag, bound, limits.collision_threshold_nm[i]
+        );
+        assert!(
+            limits.collision_threshold_nm[i] >= 1.249 * bound,
+            "joint {}: threshold {} against bound {bound}",
+            i + 1,
+            limits.collision_threshold_nm[i]
+        );
+        // ... and not by far more than its margin.
+        assert!(
+            limits.collision_threshold_nm[i] <= 1.3 * bound,
+            "joint {}",
+            i + 1
+        );
+    }
+}
+
+/// One experiment run: controller, fault, largest |external torque estimate| per joint (N m).
+type RunOutcome = (&'static str, Option<FaultRecord>, [f64; N_JOINTS]);
+
+/// The controllers of `puma experiment`.
+const CONTROLLERS: [&str; 6] = [
+    "pd",
+    "pd-gravity",
+    "ct",
+    "ct-full",
+    "ct-observer",
+    "ct-integral",
+];
+
+/// One controller's run of `puma experiment` (Table 2 at 200 Hz from power-on, seed 1: the
+/// command's defaults) on a plant with `inertia_scale` and `payload_kg` at the flange, through
+/// the library as `crates/puma-cli/src/experiment.rs` runs it. Returns the fault (if any) and the
+/// largest |external torque estimate| per joint (N m), over the whole run.
+fn experiment_run(
+    controller: &str,
+    inertia_scale: f64,
+    payload_kg: f64,
+) -> (Option<FaultRecord>, [f64; N_JOINTS]) {
+    use puma_traj::{knots::KnotFile, plan::PlanOptions, plan_path, Trajectory};
+    let rate_hz = 200.0;
+    let model = Model::puma560();
+    let (_, trajectory) = plan_path(
+        &model,
+        &KnotFile::table2(),
+        &PlanOptions::default(),
+        1.0 / rate_hz,
+    )
+    .unwrap();
+    let arm = SimulatedArm::new(SimOptions {
+        seed: 1,
+        inertia_scale,
+        payload: (payload_kg > 0.0).then(|| Payload {
+            mass_kg: payload_kg,
+            com_in_flange_m: nalgebra::Vector3::zeros(),
+            inertia_com_kg_m2: nalgebra::Matrix3::zeros(),
+        }),
+        ..SimOptions::default()
+    });
+    // The loop's external-torque estimate reaches the outside only through its log: a CSV in
+    // a folder of this run, removed at the end.
+    let dir = std::env::temp_dir().join(format!(
+        "puma-collision-{}-{controller}-{inertia_scale}-{payload_kg}",
+        std::process::id()
+    ));
+    std::fs::create_dir_all(&dir).unwrap();
+    let log = puma_servo::LogFiles {
+        mcap: None,
+        csv: Some(dir.join("run.csv")),
+    };
+    let mut s = ServoLoop::new(
+        arm,
+        model.clone(),
+        &IoConfig::puma560(),
+        Box::new(AnyController::by_name(controller).unwrap()),
+        ServoConfig {
+            rate_hz,
+            log,
+            ..ServoConfig::default()
+        },
+    )
+    .unwrap();
+    let fault_and_peaks = |s: ServoLoop<SimulatedArm>| {
+        let fault = s.last_fault().copied();
+        let (_, summary, _) = s.finish().unwrap();
+        assert_eq!(summary.dropped, 0, "log records dropped");
+        let text = std::fs::read_to_string(dir.join("run.csv")).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+        let mut lines = text.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let columns: Vec<usize> = (1..=N_JOINTS)
+            .map(|j| {
+                let name = format!("external_nm{j}");
+                header.iter().position(|h| *h == name).unwrap()
+            })
+            .collect();
+        let mut peak = [0.0f64; N_JOINTS];
+        for line in lines {
+            let fields: Vec<&str> = line.split(',').collect();
+            for (j, &c) in columns.iter().enumerate() {
+                let v: f64 = fields[c].parse().unwrap();
+                peak[j] = peak[j].max(v.abs());
+            }
+        }
+        (fault, peak)
+    };
+    if s.calibrate(CalibrationOptions::default()).is_err() {
+        return fault_and_peaks(s);
+    }
+    let mut h = s.take_handle().unwrap();
+    let here = JointVector::from(s.status().q_des);
+    let limits = *s.limits();
+    let to_ready = JointMove::within_limits(
+        here,
+        trajectory.sample(0.0).q,
+        &(JointVector::from(limits.max_velocity_rad_s) * 0.5),
+        &(JointVector::from(limits.max_acceleration_rad_s2) * 0.25),
+        0.5,
+    )
+    .unwrap();
+    let ticks = ((to_ready.duration_s() + 1.0) * rate_hz).round() as usize;
+    h.send(Command::Move(Box::new(to_ready))).ok().unwrap();
+    s.run_ticks(ticks as u64);
+    let ticks = ((trajectory.duration_s() + 3.0) * rate_hz).round() as usize;
+    h.send(Command::Move(Box::new(trajectory))).ok().unwrap();
+    s.run_ticks(ticks as u64);
+    h.collect_garbage();
+    fault_and_peaks(s)
+}
+
+#[test]
+fn no_collision_is_found_in_any_experiment_run() {
+    let limits = {
+        let conv = Conversion::new(&IoConfig::puma560());
+        let m = Model::puma560();
+        puma_servo::SafetyLimits::puma560(
+            (*m.lower_limits()).into(),
+            (*m.upper_limits()).into(),
+            conv.max_velocity_rad_s,
+            conv.max_joint_torque_nm,
+        )
+    };
+    let mut faults = Vec::new();
+    eprintln!("| plant | controller | largest |r| per joint (N m) / at-speed threshold |");
+    // One thread per plant: the runs are independent.
+    let plants = [
+        ("nominal", 1.0, 0.0),
+        ("+10 % inertia", 1.1, 0.0),
+        ("1 kg payload", 1.0, 1.0),
+    ];
+    let results: Vec<Vec<RunOutcome>> = std::thread::scope(|scope| {
+        let runs: Vec<_> = plants
+            .iter()
+            .map(|&(_, scale, payload)| {
+                scope.spawn(move || {
+                    CONTROLLERS
+                        .iter()
+                        .map(|c| {
+                            let (f, p) = experiment_run(c, scale, payload);
+                            (*c, f, p)
+                        })
+                        .collect()
+                })
+            })
+            .collect();
+        runs.into_iter().map(|r| r.join().unwrap()).collect()
+    });
+    for ((plant, _, _), runs) in plants.iter().zip(results) {
+        for (controller, fault, peak) in runs {
+            let ratio: Vec<String> = (0..N_JOINTS)
+                .map(|i| format!("{:.2} / {:.2}", peak[i], limits.collision_threshold_nm[i]))
+                .collect();
+            eprintln!("| {plant} | {controller} | {} |", ratio.join(" | "));
+            if let Some(f) = fault {
+                faults.push(format!(
+                    "{plant} {controller}: {} {:?}",
+                    f.reason,
+                    f.violations.names().collect::<Vec<_>>()
+                ));
+            }
+        }
+    }
+    assert!(faults.is_empty(), "{faults:#?}");
+}
+
+/// The smallest collision found within `WATCH_S` on `joint`, as a fraction of its torque range, by
+/// bisection between 0 and 1 (5 probes: to 1/32).
+fn smallest_found(controller: &str, joint: usize, when: When) -> f64 {
+    let (mut lo, mut hi) = (0.0, 1.0);
+    for _ in 0..5 {
+        let mid = 0.5 * (lo + hi);
+        if found_collision(&probe(controller, joint, mid, when).0) {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    hi
+}
+
+#[test]
+fn sensitivity_per_joint_at_speed_and_near_rest() {
+    let conv = Conversion::new(&IoConfig::puma560());
+    eprintln!("| joint | at speed (1.0 s into the motion) | holding |");
+    eprintln!("|---|---|---|");
+    let mut table = Vec::new();
+    for joint in 1..=N_JOINTS {
+        let at_speed = smallest_found("pd", joint, When::Moving(1.0));
+        let holding = smallest_found("pd", joint, When::Holding);
+        let max = conv.max_joint_torque_nm[joint - 1];
+        eprintln!(
+            "| {joint} | {:.0} % ({:.1} N m) | {:.0} % ({:.1} N m) |",
+            100.0 * at_speed,
+            at_speed * max,
+            100.0 * holding,
+            holding * max
+        );
+        table.push((joint, at_speed, holding));
+    }
+    for (joint, at_speed, holding) in table {
+        // The default collision (40 %) is found at speed on every joint ...
+        assert!(at_speed <= 0.4, "joint {joint}: at speed {at_speed}");
+        // ... and nothing below 3 % is (that would be noise, not sensitivity).
+        assert!(at_speed >= 0.03, "joint {joint}: at speed {at_speed}");
+        // Near rest a collision must beat stiction as well: found below the whole range. Joint
+        // 6 holding: its rotor's stiction holds the encoder while the link twists in the gear,
+        // so `encoder-stuck` stops the arm before the observer sees a torque (accepted in the
+        // default-collision tests above).
+        if joint < 6 {
+            assert!(holding < 0.5, "joint {joint}: holding {holding}");
+        }
+    }
+}
