@@ -45,6 +45,9 @@ pub struct ExperimentOptions {
     pub seed: u64,
     /// Mass and inertia scale of the simulated arm (1.0 nominal).
     pub inertia_scale: f64,
+    /// Mass of a payload at the flange of the simulated arm (kg; 0: none), a point mass at the
+    /// flange frame's origin that the controllers' model does not know.
+    pub payload_kg: f64,
     /// Controllers to run.
     pub controllers: Vec<String>,
     /// Write figures.
@@ -149,6 +152,11 @@ fn run_controller(
     let arm = SimulatedArm::new(SimOptions {
         seed: options.seed,
         inertia_scale: options.inertia_scale,
+        payload: (options.payload_kg > 0.0).then(|| puma_model::Payload {
+            mass_kg: options.payload_kg,
+            com_in_flange_m: nalgebra::Vector3::zeros(),
+            inertia_com_kg_m2: nalgebra::Matrix3::zeros(),
+        }),
         ..SimOptions::default()
     });
     let dir = options.out.join(name);

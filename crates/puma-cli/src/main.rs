@@ -103,6 +103,10 @@ enum Command {
         /// Scale every mass and inertia of the simulated arm (model mismatch), e.g. 1.1.
         #[arg(long, default_value_t = 1.0)]
         inertia_scale: f64,
+        /// A payload of this mass (kg) at the flange of the simulated arm, not in the
+        /// controllers' model (model mismatch), e.g. 1.
+        #[arg(long, default_value_t = 0.0)]
+        payload_kg: f64,
         /// Controllers to run (comma-separated); default all, the paper's pd and ct first.
         #[arg(long, value_delimiter = ',')]
         controllers: Vec<String>,
@@ -278,6 +282,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             out,
             seed,
             inertia_scale,
+            payload_kg,
             controllers,
             no_figures,
             json,
@@ -285,12 +290,16 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             if !(inertia_scale.is_finite() && inertia_scale > 0.1 && inertia_scale < 10.0) {
                 bail!("--inertia-scale {inertia_scale}: must be between 0.1 and 10");
             }
+            if !(payload_kg.is_finite() && (0.0..=10.0).contains(&payload_kg)) {
+                bail!("--payload-kg {payload_kg}: must be between 0 and 10 kg");
+            }
             let options = experiment::ExperimentOptions {
                 rate_hz: rate,
                 knots,
                 out: out.unwrap_or_else(experiment::default_out),
                 seed,
                 inertia_scale,
+                payload_kg,
                 controllers: if controllers.is_empty() {
                     experiment::CONTROLLERS
                         .iter()
