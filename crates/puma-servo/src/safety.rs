@@ -460,7 +460,7 @@ pub struct SafetyLimits {
     /// | 1 | 0 / 0 | 6.27 | 1.79 | 0.03 | 8.09 | 10.1 |
     /// | 2 | 4.60 / 8.47 | 10.0 | 3.09 | 0.05 | 21.6 | 27.0 |
     /// | 3 | 0.88 / 4.24 | 5.00 | 1.54 | 0.02 | 10.8 | 13.5 |
-    /// | 4-6 | < 0.003 | < 0.008 | 0.73 | 0.01 | 0.75 | 0.94 |
+    /// | 4-6 | < 0.003 | < 0.008 | 0.69-0.73 | 0.01 | 0.71-0.75 | 0.88-0.94 |
     ///
     /// * gravity and inertia: the experiment's plants with every link mass and inertia +10 %
     ///   (`--inertia-scale 1.1`) or a 1 kg payload at the flange, against the nominal model the
@@ -475,7 +475,8 @@ pub struct SafetyLimits {
     ///   kg m^2 x 5 rad/s), `K J_link v` < 0.4 N m in the residual at the wrist's top speed,
     ///   within the wrist's margin (0.19 N m) only below 2.4 rad/s, which the test motions and
     ///   Table 2 stay under;
-    /// * Coriolis mismatch: 10 % of `C qd`, below 0.3 N m at the experiment's speeds.
+    /// * Coriolis mismatch, at up to 1 rad/s per joint: 1.06, 0.63, 0.37, < 0.001 N m, within
+    ///   the margin (2.0, 5.4, 2.7, 0.19 N m).
     ///
     /// Friction near rest is not in this figure: the supervisor adds half the static range (the
     /// observer takes the middle of the range there), filtered as the residual is, instead of the

@@ -188,9 +188,15 @@ fn the_threshold_at_speed_covers_the_model_mismatch_of_the_experiment_plants() {
     let mut dg_heavy = [0.0f64; 6];
     let mut dg_load = [0.0f64; 6];
     let mut dm = [0.0f64; 6];
+    let mut dc = [0.0f64; 6];
     let mut g = [0.0f64; 6];
     for _ in 0..5000 {
         let q = JointVector::from_fn(|i, _| uniform(lo[i], hi[i]));
+        // Up to 1 rad/s per joint, either way.
+        let qd = JointVector::from_fn(|_, _| uniform(-1.0, 1.0));
+        let cn = nominal.coriolis(&q, &qd);
+        let ch = heavy.coriolis(&q, &qd);
+        let cl = loaded.coriolis(&q, &qd);
         let gn = nominal.gravity(&q);
         let gh = heavy.gravity(&q);
         let gl = loaded.gravity(&q);
@@ -199,6 +205,7 @@ fn the_threshold_at_speed_covers_the_model_mismatch_of_the_experiment_plants() {
         let ml = loaded.inertia(&q);
         for i in 0..6 {
             g[i] = g[i].max(gn[i].abs());
+            dc[i] = dc[i].max((ch[i] - cn[i]).abs()).max((cl[i] - cn[i]).abs());
             dg_heavy[i] = dg_heavy[i].max((gh[i] - gn[i]).abs());
             dg_load[i] = dg_load[i].max((gl[i] - gn[i]).abs());
             let mut a = 0.0;
@@ -218,6 +225,7 @@ fn the_threshold_at_speed_covers_the_model_mismatch_of_the_experiment_plants() {
         conv.max_velocity_rad_s,
         conv.max_joint_torque_nm,
     );
+    eprintln!("Coriolis mismatch at up to 1 rad/s: {dc:?}");
     let k = limits.collision_observer_gain;
     for i in 0..N_JOINTS {
         let max = conv.max_joint_torque_nm[i];
@@ -232,6 +240,14 @@ fn the_threshold_at_speed_covers_the_model_mismatch_of_the_experiment_plants() {
             "joint {}: threshold {} against bound {bound}",
             i + 1,
             limits.collision_threshold_nm[i]
+        );
+        // The margin also covers the Coriolis mismatch at up to 1 rad/s per joint.
+        assert!(
+            limits.collision_threshold_nm[i] - bound >= dc[i],
+            "joint {}: margin {} against Coriolis mismatch {}",
+            i + 1,
+            limits.collision_threshold_nm[i] - bound,
+            dc[i]
         );
         // ... and not by far more than its margin.
         assert!(
