@@ -146,7 +146,13 @@ impl<A: ArmIo + CycleClock> ServoLoop<A> {
             config.miss_threshold_us,
         );
         Ok(Self {
-            supervisor: Supervisor::new(limits, &conversion, &model, config.rate_hz),
+            supervisor: Supervisor::new(
+                limits,
+                &conversion,
+                &model,
+                config.rate_hz,
+                config.velocity_filter_hz,
+            ),
             measurement: Measurement::new(&conversion, clock.period_s(), config.velocity_filter_hz),
             aftermath: Aftermath::new(
                 config.aftermath_rest_s,
