@@ -219,14 +219,15 @@ mod tests {
             torque_nm: 31.5,
             threshold_nm: 24.0,
         };
-        a.begin(reason, 4.25, "moving", &q, &q);
+        a.begin(reason, 4.5, "moving", &q, &q);
         let mut also = ViolationSet::EMPTY;
         also.insert(&FaultReason::FollowingError {
             joint: 2,
             value_rad: 0.2,
             limit_rad: 0.15,
         });
-        a.update(4.26, &q, &q, false, also);
+        // Times exactly representable, so the text gives them back to the bit.
+        a.update(4.75, &q, &q, false, also);
         let record = *a.record().unwrap();
         let text = serde_json::to_string(&record).unwrap();
         assert!(

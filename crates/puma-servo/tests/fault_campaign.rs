@@ -44,7 +44,14 @@ struct Outcome {
     max_speed_fraction: f64,
     /// Largest distance of a true joint angle beyond its soft limit (rad).
     max_limit_excess_rad: [f64; N_JOINTS],
+    /// Largest distance of a true joint angle from its setpoint while the arm was driven (rad).
+    max_deviation_rad: f64,
 }
+
+/// A collision the supervisor does not see must not have pushed the arm off its path by more
+/// than this (rad): two thirds of the smallest following-error bound (`pd`'s own tracking error
+/// on this motion is 0.065 rad).
+const UNSEEN_COLLISION_DEVIATION_RAD: f64 = 0.1;
 
 /// The documented bound on how far beyond a soft limit the arm may go: the distance a joint at
 /// its maximum speed needs to stop at the controlled stop's deceleration (rad).
@@ -112,9 +119,16 @@ fn run(case: &Case) -> Outcome {
     let limits = *s.limits();
     let mut max_speed_fraction: f64 = 0.0;
     let mut excess = [0.0f64; N_JOINTS];
+    let mut deviation: f64 = 0.0;
     let mut watch = |s: &ServoLoop<SimulatedArm>| {
         let q = s.arm().true_q();
         let qd = s.arm().plant().state().qd;
+        let status = s.status();
+        if status.state.drives_arm() && status.state != ServoState::Calibrating {
+            for i in 0..N_JOINTS {
+                deviation = deviation.max((status.q_des[i] - q[i]).abs());
+            }
+        }
         for i in 0..N_JOINTS {
             max_speed_fraction = max_speed_fraction.max(qd[i].abs() / limits.max_velocity_rad_s[i]);
             excess[i] = excess[i]
@@ -153,6 +167,7 @@ fn run(case: &Case) -> Outcome {
         record: s.last_fault().copied(),
         max_speed_fraction,
         max_limit_excess_rad: excess,
+        max_deviation_rad: deviation,
     }
 }
 
@@ -186,6 +201,16 @@ fn verdict(o: &Outcome, bound: &[f64; N_JOINTS]) -> Option<String> {
             format!(
                 "a dead index channel after calibration faulted: {:?}",
                 o.state
+            )
+        });
+    }
+    // A collision near rest the observer cannot tell from friction (see `tests/collision.rs`):
+    // acceptable only if it did not push the arm off its path.
+    if c.kind == FaultKind::Collision && !o.state.is_fault() && o.record.is_none() {
+        return (o.max_deviation_rad > UNSEEN_COLLISION_DEVIATION_RAD).then(|| {
+            format!(
+                "an unseen collision pushed the arm {:.3} rad off its path",
+                o.max_deviation_rad
             )
         });
     }

@@ -81,14 +81,19 @@ fn the_loop_runs_fifo_on_its_cpu_and_every_other_thread_at_normal_priority_off_i
         assert_eq!(rt::policy_of(servo[0]), libc::SCHED_FIFO);
     }
     let log = tids_named("puma-log");
-    assert_eq!(log.len(), 1, "one log thread: {log:?}");
-    assert_eq!(rt::policy_of(log[0]), libc::SCHED_OTHER);
+    // The drain and the compressor's worker threads it starts (which take its name).
+    assert!(!log.is_empty(), "a log thread");
+    for &tid in &log {
+        assert_eq!(rt::policy_of(tid), libc::SCHED_OTHER, "log thread {tid}");
+    }
     if !others.is_empty() {
-        assert_eq!(
-            rt::affinity_of(log[0]),
-            others,
-            "the log drain is off the loop's CPU"
-        );
+        for &tid in &log {
+            assert_eq!(
+                rt::affinity_of(tid),
+                others,
+                "the log drain (thread {tid}) is off the loop's CPU"
+            );
+        }
         // The spawning thread, and so what it spawns later, moved off the CPU too.
         assert_eq!(rt::thread_affinity(), others);
     }
@@ -123,9 +128,10 @@ fn the_loop_runs_fifo_on_its_cpu_and_every_other_thread_at_normal_priority_off_i
             assert!(waiting.elapsed().as_secs() < 60, "no log thread");
             std::thread::sleep(std::time::Duration::from_millis(1));
         }
+        // The drain and the compressor's worker threads it starts (which take its name).
         let log = tids_named("puma-log");
-        assert_eq!(log.len(), 1, "one log thread: {log:?}");
         let policy = rt::policy_of(log[0]);
+        assert!(log.iter().all(|&t| rt::policy_of(t) == policy), "{log:?}");
         let report = rt::setup_loop_thread(&LoopThreadOptions {
             fifo_priority: Some(80),
             cpu: Some(cpu),
@@ -135,6 +141,10 @@ fn the_loop_runs_fifo_on_its_cpu_and_every_other_thread_at_normal_priority_off_i
         assert_eq!(rt::thread_affinity(), vec![cpu]);
         s.run_ticks(100);
         let affinity = rt::affinity_of(log[0]);
+        assert!(
+            log.iter().all(|&t| rt::affinity_of(t) == affinity),
+            "{log:?}"
+        );
         let (_, summary, _) = s.finish().unwrap();
         assert!(summary.written >= 100, "{summary:?}");
         (policy, affinity)
