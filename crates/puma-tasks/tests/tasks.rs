@@ -351,6 +351,16 @@ fn a_fault_while_a_task_waits_for_its_motion_ends_the_task_at_once_with_the_faul
     let e = moved.evaluation.as_ref().unwrap();
     assert_eq!(e.reason.as_deref(), Some("amplifier-fault"));
     assert_eq!(moved.final_state.as_deref(), Some("fault"));
+    // The fault's record, followed until the arm was at rest: per joint how long it took and
+    // how far it went.
+    let record = e.fault.expect("the evaluation carries the fault's record");
+    assert_eq!(record.reason.name(), "amplifier-fault");
+    assert!(record.at_rest, "{record:?}");
+    assert!((record.t_s - FAULT_T_S).abs() < 0.01, "{record:?}");
+    assert!(
+        record.stopping_distance_rad.iter().all(|d| *d < 0.5),
+        "{record:?}"
+    );
     // The motion's figures end at the fault, ...
     assert!(
         e.duration_s < FAULT_T_S - started_t_s + 0.1,
