@@ -303,3 +303,47 @@ impl Drop for ControlNode {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use puma_control::AnyController;
+    use puma_hw::IoConfig;
+    use puma_servo::{ServoConfig, ServoLoop};
+    use puma_sim::{SimOptions, SimulatedArm};
+
+    /// A fault's record is published once, when the loop has followed the arm to rest.
+    #[test]
+    fn a_fault_settled_event_carries_the_record_once_the_arm_is_at_rest() {
+        let arm = SimulatedArm::new(SimOptions {
+            faults: vec!["power-loss@3.0".parse().unwrap()],
+            ..SimOptions::default()
+        });
+        let mut s = ServoLoop::new(
+            arm,
+            puma_model::Model::puma560(),
+            &IoConfig::puma560(),
+            Box::new(AnyController::by_name("pd-gravity").unwrap()),
+            ServoConfig::default(),
+        )
+        .unwrap();
+        s.calibrate(Default::default()).unwrap();
+        let mut settled = Vec::new();
+        let mut before = s.status();
+        for _ in 0..3000 {
+            s.run_ticks(1);
+            let now = s.status();
+            for e in events_between(&before, &now) {
+                if e["event"] == "fault-settled" {
+                    settled.push(e);
+                }
+            }
+            before = now;
+        }
+        assert_eq!(settled.len(), 1, "{settled:?}");
+        let fault = &settled[0]["fault"];
+        assert_eq!(fault["reason"]["reason"], "arm-power-lost");
+        assert_eq!(fault["at_rest"], true);
+        assert_eq!(fault["stopping_time_s"].as_array().unwrap().len(), 6);
+    }
+}
