@@ -94,34 +94,62 @@ proptest! {
     }
 }
 
-/// An arm whose cycle takes three periods once `.1` is set: every tick is late.
-struct SlowArm(SimulatedArm, bool);
+/// The simulated arm behind host stalls: 3 ms after every tick (`every_tick`: every tick is
+/// late), or one 40 ms stall at a deadline. With `sim_clock` the loop sees the simulator's own
+/// wall-clock schedule (and whether it waits for the loop); without, a clock like a real card's.
+struct HostStalls {
+    arm: SimulatedArm,
+    every_tick: bool,
+    once_at_ns: Option<u64>,
+    sim_clock: bool,
+}
 
-impl ArmIo for SlowArm {
-    fn read_inputs(&mut self) -> Result<RawInputs, IoError> {
-        self.0.read_inputs()
-    }
-    fn write_outputs(&mut self, o: &RawOutputs) -> Result<(), IoError> {
-        self.0.write_outputs(o)
+impl HostStalls {
+    fn new(arm: SimulatedArm, every_tick: bool, sim_clock: bool) -> Self {
+        Self {
+            arm,
+            every_tick,
+            once_at_ns: None,
+            sim_clock,
+        }
     }
 }
 
-impl CycleClock for SlowArm {
+impl ArmIo for HostStalls {
+    fn read_inputs(&mut self) -> Result<RawInputs, IoError> {
+        self.arm.read_inputs()
+    }
+    fn write_outputs(&mut self, o: &RawOutputs) -> Result<(), IoError> {
+        self.arm.write_outputs(o)
+    }
+}
+
+impl CycleClock for HostStalls {
     fn now_ns(&self) -> u64 {
-        self.0.now_ns()
+        self.arm.now_ns()
     }
     fn wait_until(&mut self, deadline_ns: u64) {
-        self.0.wait_until(deadline_ns);
-        if self.1 {
+        if self.once_at_ns.is_some_and(|at| deadline_ns >= at) {
+            self.once_at_ns = None;
+            std::thread::sleep(std::time::Duration::from_millis(40));
+        }
+        self.arm.wait_until(deadline_ns);
+        if self.every_tick {
             std::thread::sleep(std::time::Duration::from_millis(3));
         }
+    }
+    fn wall_instant(&self, deadline_ns: u64) -> Option<std::time::Instant> {
+        self.sim_clock.then(|| self.arm.wall_instant(deadline_ns))?
+    }
+    fn plant_waits_for_loop(&self) -> bool {
+        self.sim_clock && self.arm.plant_waits_for_loop()
     }
 }
 
 #[test]
 fn consecutive_late_ticks_trip_the_watchdog() {
     let mut s = puma_servo::ServoLoop::new(
-        SlowArm(sim(33, &[]), true),
+        HostStalls::new(sim(33, &[]), true, false),
         puma_model::Model::puma560(),
         &puma_hw::IoConfig::puma560(),
         Box::new(TestPd),
@@ -152,42 +180,11 @@ fn consecutive_late_ticks_trip_the_watchdog() {
     }
 }
 
-/// The simulated arm with one host stall of 40 ms in the middle of a run.
-struct StallOnce(SimulatedArm, Option<u64>);
-
-impl ArmIo for StallOnce {
-    fn read_inputs(&mut self) -> Result<RawInputs, IoError> {
-        self.0.read_inputs()
-    }
-    fn write_outputs(&mut self, o: &RawOutputs) -> Result<(), IoError> {
-        self.0.write_outputs(o)
-    }
-}
-
-impl CycleClock for StallOnce {
-    fn now_ns(&self) -> u64 {
-        self.0.now_ns()
-    }
-    fn wait_until(&mut self, deadline_ns: u64) {
-        if self.1.is_some_and(|at| deadline_ns >= at) {
-            self.1 = None;
-            std::thread::sleep(std::time::Duration::from_millis(40));
-        }
-        self.0.wait_until(deadline_ns);
-    }
-    fn wall_instant(&self, deadline_ns: u64) -> Option<std::time::Instant> {
-        self.0.wall_instant(deadline_ns)
-    }
-    fn plant_waits_for_loop(&self) -> bool {
-        self.0.plant_waits_for_loop()
-    }
-}
-
 #[test]
 fn a_host_stall_delays_a_simulated_arm_that_waits_for_the_loop_and_trips_the_watchdog_otherwise() {
     for pacing in [puma_sim::Pacing::FollowsLoop, puma_sim::Pacing::WallClock] {
         let mut s = puma_servo::ServoLoop::new(
-            StallOnce(sim(34, &[]), None),
+            HostStalls::new(sim(34, &[]), false, true),
             puma_model::Model::puma560(),
             &puma_hw::IoConfig::puma560(),
             Box::new(TestPd),
@@ -200,8 +197,8 @@ fn a_host_stall_delays_a_simulated_arm_that_waits_for_the_loop_and_trips_the_wat
         // Calibrated as fast as possible; then paced, with a stall 0.1 s in.
         s.calibrate(Default::default()).unwrap();
         let t0 = s.arm().now_ns();
-        s.arm_mut().0.set_pacing(pacing);
-        s.arm_mut().1 = Some(t0 + 100_000_000);
+        s.arm_mut().arm.set_pacing(pacing);
+        s.arm_mut().once_at_ns = Some(t0 + 100_000_000);
         s.run_ticks(300);
         let elapsed_ns = s.arm().now_ns() - t0;
         match pacing {
@@ -209,7 +206,7 @@ fn a_host_stall_delays_a_simulated_arm_that_waits_for_the_loop_and_trips_the_wat
                 assert_eq!(s.state(), ServoState::Holding);
                 // Every tick one period of the plant, the stall included.
                 assert_eq!(elapsed_ns, 300 * 1_000_000);
-                assert!(s.arm().0.stalls_absorbed().0 >= 1);
+                assert!(s.arm().arm.stalls_absorbed().0 >= 1);
                 assert_eq!(s.timing().skipped_deadlines, 0);
             }
             _ => {
