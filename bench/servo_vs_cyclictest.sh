@@ -50,8 +50,10 @@ for run in "1000 $S1K" "10000 $S10K"; do
     | python3 -c 'import json,sys; d=json.load(sys.stdin); d["who"]="cyclictest"; print(json.dumps(d))' >> "$OUT"
   echo "rate $rate Hz, $secs s: servo loop" >&2
   # The watchdog is widened so a host stall does not end the measurement early; the stall
-  # still shows in the statistics.
-  ./target/release/puma servo-stats --realtime "${PIN_LOOP[@]}" --rate "$rate" --seconds "$secs" \
+  # still shows in the statistics. The simulated plant stays on the wall clock
+  # (--wall-clock-plant): deadlines are absolute and skipped after a stall, as cyclictest's
+  # are, rather than the schedule moving on from the stall.
+  ./target/release/puma servo-stats --realtime --wall-clock-plant "${PIN_LOOP[@]}" --rate "$rate" --seconds "$secs" \
     --controller ct-full --motion --watchdog-ms 1000 --json \
     | python3 -c 'import json,sys; d=json.load(sys.stdin); d["who"]="loop"; d["seconds"]='"$secs"'; print(json.dumps(d))' >> "$OUT"
 done
