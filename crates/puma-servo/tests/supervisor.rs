@@ -425,6 +425,13 @@ fn after_a_fault_the_log_goes_on_until_the_arm_is_at_rest() {
         .find(|r| r[state] == "fault")
         .expect("the fault is logged");
     let last = rows.last().unwrap();
+    // The tick that found it logs the violation's kind.
+    let bits: u32 = first_fault[col("violations")].parse().unwrap();
+    let jump = FaultReason::NAMES
+        .iter()
+        .position(|n| *n == "encoder-jump")
+        .unwrap();
+    assert_ne!(bits & (1 << jump), 0, "violations {bits:#b}");
     let t_fault: f64 = first_fault[t].parse().unwrap();
     let t_last: f64 = last[t].parse().unwrap();
     // Logged for at least the rest time after the last motion.

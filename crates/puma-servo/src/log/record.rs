@@ -44,4 +44,8 @@ pub struct TickRecord {
     pub compute_us: f64,
     /// Fault reason when in a fault or stopping for one, else empty.
     pub fault: &'static str,
+    /// Every kind of violation the supervisor found this tick, one bit per
+    /// `FaultReason::code` (`puma_servo::ViolationSet::bits`; 0: none): the cause and all that
+    /// followed it are in the log, tick by tick.
+    pub violations: u32,
 }

@@ -337,11 +337,6 @@ impl<A: ArmIo + CycleClock> ServoLoop<A> {
         !self.watching_fault() || self.run_until(max_seconds, |s| !s.watching_fault())
     }
 
-    /// Whether a calibration asked for by command is under way.
-    pub fn calibration_pending(&self) -> bool {
-        self.calibration.is_some()
-    }
-
     /// Handles a command from the loop's own thread (bypassing the queue), e.g. the stop at
     /// shutdown.
     pub(crate) fn push_own_command(&mut self, command: Command) {
@@ -458,6 +453,8 @@ impl<A: ArmIo + CycleClock> ServoLoop<A> {
     fn io_failure(&mut self, tick_start: Instant, lateness_us: f64) {
         let now = self.clock.now_s();
         self.enter_fault(FaultReason::IoFailure, now);
+        self.violations = ViolationSet::EMPTY;
+        self.violations.insert(&FaultReason::IoFailure);
         self.actuation.tau = JointVector::zeros();
         self.actuation.dac = [0; N_JOINTS];
         let _ = self.arm.write_outputs(&RawOutputs::SAFE);
@@ -625,6 +622,7 @@ impl<A: ArmIo + CycleClock> ServoLoop<A> {
             lateness_us,
             compute_us: self.clock.last_compute_us,
             fault,
+            violations: self.violations.bits(),
         };
         self.log.push(record);
     }
