@@ -146,10 +146,10 @@ impl CycleClock for HostStalls {
     }
 }
 
-#[test]
-fn consecutive_late_ticks_trip_the_watchdog() {
-    let mut s = puma_servo::ServoLoop::new(
-        HostStalls::new(sim(33, &[]), true, false),
+/// A loop paced to the wall clock over `arm`, not yet calibrated.
+fn realtime_loop(arm: HostStalls) -> puma_servo::ServoLoop<HostStalls> {
+    puma_servo::ServoLoop::new(
+        arm,
         puma_model::Model::puma560(),
         &puma_hw::IoConfig::puma560(),
         Box::new(TestPd),
@@ -158,7 +158,12 @@ fn consecutive_late_ticks_trip_the_watchdog() {
             ..ServoConfig::default()
         },
     )
-    .unwrap();
+    .unwrap()
+}
+
+#[test]
+fn consecutive_late_ticks_trip_the_watchdog() {
+    let mut s = realtime_loop(HostStalls::new(sim(33, &[]), true, false));
     // The watchdog runs during calibration too: relaxed for it here, as the arm is late from
     // the first tick.
     let limits = *s.limits();
@@ -183,17 +188,7 @@ fn consecutive_late_ticks_trip_the_watchdog() {
 #[test]
 fn a_host_stall_delays_a_simulated_arm_that_waits_for_the_loop_and_trips_the_watchdog_otherwise() {
     for pacing in [puma_sim::Pacing::FollowsLoop, puma_sim::Pacing::WallClock] {
-        let mut s = puma_servo::ServoLoop::new(
-            HostStalls::new(sim(34, &[]), false, true),
-            puma_model::Model::puma560(),
-            &puma_hw::IoConfig::puma560(),
-            Box::new(TestPd),
-            ServoConfig {
-                realtime: true,
-                ..ServoConfig::default()
-            },
-        )
-        .unwrap();
+        let mut s = realtime_loop(HostStalls::new(sim(34, &[]), false, true));
         // Calibrated as fast as possible; then paced, with a stall 0.1 s in.
         s.calibrate(Default::default()).unwrap();
         let t0 = s.arm().now_ns();

@@ -92,9 +92,10 @@ impl Controller for NanWhenAsked {
     fn reset(&mut self) {}
 }
 
-fn tapped(seed: u64, nan: Arc<AtomicBool>, config: ServoConfig) -> ServoLoop<Tap> {
+/// A calibrated loop on the simulated arm (seed, injected faults) behind a tap.
+fn tapped(seed: u64, faults: &[&str], controller: Box<dyn Controller>) -> ServoLoop<Tap> {
     let tap = Tap {
-        arm: sim(seed, &[]),
+        arm: sim(seed, faults),
         corruption: None,
         last_outputs: None,
     };
@@ -102,8 +103,8 @@ fn tapped(seed: u64, nan: Arc<AtomicBool>, config: ServoConfig) -> ServoLoop<Tap
         tap,
         Model::puma560(),
         &IoConfig::puma560(),
-        Box::new(NanWhenAsked(nan)),
-        config,
+        controller,
+        ServoConfig::default(),
     )
     .unwrap();
     s.calibrate(CalibrationOptions::default()).unwrap();
@@ -166,7 +167,7 @@ fn every_immediate_fault_switches_the_arm_off_in_the_tick_it_is_found() {
     ];
     for (what, corruption, expected) in cases {
         let nan = Arc::new(AtomicBool::new(false));
-        let mut s = tapped(21, nan.clone(), ServoConfig::default());
+        let mut s = tapped(21, &[], Box::new(NanWhenAsked(nan.clone())));
         let mut h = s.take_handle().unwrap();
         moving(&mut s, &mut h, 0.6);
         assert!(
@@ -202,20 +203,7 @@ fn in_every_tick_that_does_not_drive_the_arm_the_outputs_are_safe() {
         "dac-stuck:2@3.0",
         "power-loss@3.0",
     ] {
-        let tap = Tap {
-            arm: sim(22, &[fault]),
-            corruption: None,
-            last_outputs: None,
-        };
-        let mut s = ServoLoop::new(
-            tap,
-            Model::puma560(),
-            &IoConfig::puma560(),
-            Box::new(TestPd),
-            ServoConfig::default(),
-        )
-        .unwrap();
-        s.calibrate(CalibrationOptions::default()).unwrap();
+        let mut s = tapped(22, &[fault], Box::new(TestPd));
         let mut h = s.take_handle().unwrap();
         moving(&mut s, &mut h, 0.1);
         for _ in 0..4000 {
