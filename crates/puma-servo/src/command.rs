@@ -16,6 +16,16 @@ use crate::state::Rejection;
 pub enum Command<C = AnyController> {
     /// Follow a trajectory; it must start at the current setpoint.
     Move(Box<dyn Trajectory>),
+    /// Follow a trajectory until the tool touches something: when the force the tool applies
+    /// along the guard's direction reaches its threshold, the loop holds the arm where it is
+    /// measured and the motion ends with the cause `contact`; the arm's figures of the
+    /// approach and the impact are in [`crate::Status::contact`]. Needs a tared wrist sensor.
+    MoveUntilContact {
+        /// The approach; it must start at the current setpoint.
+        trajectory: Box<dyn Trajectory>,
+        /// When to stop.
+        guard: crate::contact::ContactGuard,
+    },
     /// Hold the current setpoint.
     Hold,
     /// Controlled stop along the path, then hold.
@@ -38,8 +48,10 @@ pub enum Command<C = AnyController> {
         samples: u32,
     },
     /// Make the motions force-controlled along the target's force axes (`None`: position
-    /// control everywhere again). Kept across trajectories and holds until replaced; dropped
-    /// by any stop, fault or power-off, so a stop never pushes. Needs a tared wrist sensor.
+    /// control everywhere again, holding where the arm is measured). Kept across trajectories
+    /// and holds until replaced; dropped by any stop, fault or power-off, so a stop never
+    /// pushes. Needs a tared wrist sensor. Starts a contact phase, as does every motion started
+    /// under a force target ([`crate::Status::contact`]).
     SetForceTarget(Option<puma_control::ForceTarget>),
 }
 

@@ -15,6 +15,8 @@
 //! * `setpoint`, `measure`, `actuation`, `clock`: the setpoint of each state, the measurement,
 //!   the controller with its bumpless transfer, the deadlines (internal);
 //! * [`figures`]: per-motion figures ([`MotionStats`]);
+//! * [`contact`]: the guard of a guarded move ([`ContactGuard`]) and the figures of a contact
+//!   phase ([`ContactStats`]: impact peak, force error, losses of contact);
 //! * [`stats`]: lateness, compute-time and period histograms, deadline misses;
 //! * [`log`]: every tick into a bounded lock-free ring drained by a non-real-time thread to MCAP
 //!   (Foxglove) and CSV, drops counted;
@@ -75,6 +77,7 @@ pub mod aftermath;
 mod clock;
 pub mod command;
 pub mod config;
+pub mod contact;
 pub mod figures;
 pub mod log;
 mod measure;
@@ -91,6 +94,7 @@ pub mod wrench;
 pub use aftermath::FaultRecord;
 pub use command::{Command, Heartbeat, ServoHandle, StreamTarget};
 pub use config::ServoConfig;
+pub use contact::{ContactGuard, ContactPhaseKind, ContactStats, CONTACT_THRESHOLD_N};
 pub use figures::{MotionStats, MotionTick};
 pub use log::{LogFiles, LogSummary, TickRecord};
 pub use node::{ServoRunSummary, ServoThread, StatusReader, ThreadOptions};

@@ -125,6 +125,9 @@ pub enum Rejection {
     NotTared,
     /// A force target with a non-finite number or a task frame that is not a rotation.
     InvalidForceTarget,
+    /// A contact guard whose direction is not a unit vector or whose threshold is not a
+    /// finite positive force.
+    InvalidContactGuard,
     /// A tare while the arm moves: the tare needs the arm held at rest.
     NotAtRest {
         /// The fastest joint's speed (rad/s).
@@ -153,13 +156,20 @@ pub enum StopCause {
         /// The fault the supervisor found, with its joint, value and limit.
         reason: FaultReason,
     },
+    /// A guarded move's guard tripped: the tool touched something and the loop holds the arm
+    /// where it was (the move's goal, not a failure).
+    ContactMade {
+        /// The force along the guard's direction that tripped it (N).
+        force_n: f64,
+    },
 }
 
 impl StopCause {
     /// The names of the causes that are not faults, as [`StopCause::name`] gives them.
-    pub const NAMES: [&'static str; 3] = ["requested", "heartbeat-lost", "deadman-timeout"];
+    pub const NAMES: [&'static str; 4] =
+        ["requested", "heartbeat-lost", "deadman-timeout", "contact"];
 
-    /// Stable name: `requested`, `heartbeat-lost`, `deadman-timeout`, or the fault's name (one
+    /// Stable name: `requested`, `heartbeat-lost`, `deadman-timeout`, `contact`, or the fault's name (one
     /// of [`FaultReason::NAMES`]).
     pub fn name(&self) -> &'static str {
         match self {
@@ -167,6 +177,7 @@ impl StopCause {
             StopCause::HeartbeatLost { .. } => "heartbeat-lost",
             StopCause::DeadmanTimeout { .. } => "deadman-timeout",
             StopCause::Fault { reason } => reason.name(),
+            StopCause::ContactMade { .. } => "contact",
         }
     }
 }
@@ -264,6 +275,7 @@ mod tests {
             StopCause::Fault {
                 reason: FaultReason::ArmPowerLost,
             },
+            StopCause::ContactMade { force_n: 2.1 },
         ];
         for cause in &causes {
             let name = StopCauseName::from(cause);

@@ -25,7 +25,7 @@
 //! | 15 | `stop-timeout` | a controlled stop not at rest within its time | immediate |
 //! | 15a | `excess-force` | contact wrench (wrist sensor, tared, tool weight removed) beyond 80 N / 8 N m on an axis | controlled stop |
 //! | 15b | `wrench-saturated` | wrist sensor at the end of its range on an axis | controlled stop |
-//! | 15c | `wrench-stale` | no new wrist-sensor sample for 5 ms while the motion is force-controlled | controlled stop |
+//! | 15c | `wrench-stale` | no new wrist-sensor sample for 5 ms while the motion is force-controlled or guarded | controlled stop |
 //! | 16 | `non-finite-torque` | controller output NaN or infinite | immediate |
 //! | 17 | `torque-saturation` | requested torque beyond the actuator limit for 0.25 s | controlled stop; immediate during a stop |
 //! | - | `io-failure` | the card does not answer (found by the loop, before any check) | immediate |

@@ -514,6 +514,10 @@ pub fn rejection_text(r: &Rejection) -> String {
         Rejection::InvalidForceTarget => {
             "force target: a number is not finite or the task frame is not a rotation".into()
         }
+        Rejection::InvalidContactGuard => {
+            "contact guard: the direction is not a unit vector or the threshold not a positive force"
+                .into()
+        }
         Rejection::NotAtRest { speed_rad_s } => format!(
             "tare needs the arm held at rest: a joint moves at {speed_rad_s:.4} rad/s"
         ),

@@ -46,6 +46,7 @@
 pub mod cartesian;
 pub mod continuity;
 pub mod knots;
+pub mod line;
 pub mod oat;
 pub mod plan;
 pub mod task_frame;

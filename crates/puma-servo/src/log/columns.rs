@@ -703,11 +703,12 @@ mod tests {
         assert!(text.contains("int16[6] dac\n"));
         assert!(text.ends_with(
             "float64 compute_us\nstring fault\nuint32 violations\n\
-             float64[6] wrench_reading\nfloat64[6] wrench_applied\n"
+             float64[6] wrench_reading\nfloat64[6] wrench_applied\n\
+             bool force_controlled\nbool in_contact\n"
         ));
         assert_eq!(Layout::from_ros2msg(&text).unwrap(), layout);
         let names = layout.column_names();
-        assert_eq!(names.len(), 4 + 10 * 6 + 4 + 2 * 6);
+        assert_eq!(names.len(), 4 + 10 * 6 + 4 + 2 * 6 + 2);
         assert_eq!(names[4], "q_des1");
         assert_eq!(names[63], "external_nm6");
         assert_eq!(names[68], "wrench_reading1");

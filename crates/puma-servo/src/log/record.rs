@@ -54,4 +54,10 @@ pub struct TickRecord {
     /// The wrench the tool applies to the world: tared, the tool's weight removed, base-frame
     /// axes, moment about the tool centre point (N, N m; zeros without a sensor).
     pub wrench_applied: [f64; 6],
+    /// A force target is set (the motion is force-controlled).
+    pub force_controlled: bool,
+    /// The tool is in contact in a contact phase (a guarded move or a force-controlled phase:
+    /// the normal force at or above `puma_servo::contact::CONTACT_THRESHOLD_N`); a force-
+    /// controlled phase's losses of contact are its falls from 1 to 0.
+    pub in_contact: bool,
 }

@@ -5,6 +5,7 @@ use puma_hw::{ArmIo, CycleClock, RawInputs, N_JOINTS};
 
 use super::ServoLoop;
 use crate::command::{Command, Retired};
+use crate::contact::{ContactGuard, Pressing};
 use crate::safety::exceeds;
 use crate::state::{Rejection, ServoState, StopCause};
 
@@ -28,40 +29,18 @@ impl<A: ArmIo + CycleClock, C: Controller> ServoLoop<A, C> {
         let in_fault = self.state.is_fault();
         let uncalibrated = matches!(self.state, ServoState::PoweredOff | ServoState::Calibrating);
         match command {
-            Command::Move(trajectory) => {
-                if in_fault {
-                    return self.port.reject(self.in_fault_rejection());
+            Command::Move(trajectory) => self.start_move(trajectory, None),
+            Command::MoveUntilContact { trajectory, guard } => {
+                if !self.wrench.status().fitted {
+                    return self.port.reject(Rejection::NoWrenchSensor);
                 }
-                if uncalibrated {
-                    return self.port.reject(Rejection::NotCalibrated);
+                if !guard.is_valid() {
+                    return self.port.reject(Rejection::InvalidContactGuard);
                 }
-                if self.state == ServoState::Stopping {
-                    return self.port.reject(self.in_fault_rejection());
+                if !uncalibrated && !in_fault && !self.wrench.status().tared {
+                    return self.port.reject(Rejection::NotTared);
                 }
-                if self.state == ServoState::Streaming {
-                    return self.port.reject(Rejection::Busy {
-                        state: self.state.name(),
-                    });
-                }
-                let start = trajectory.sample(0.0).q;
-                for i in 0..N_JOINTS {
-                    let d = (start[i] - self.setpoints.setpoint.q[i]).abs();
-                    if exceeds(d, 1e-3) {
-                        return self.port.reject(Rejection::TrajectoryStartMismatch {
-                            joint: i + 1,
-                            distance_rad: d,
-                        });
-                    }
-                }
-                let count = self.port.heartbeat.count();
-                if let Some(old) = self.setpoints.start_trajectory(trajectory, count) {
-                    self.port.retire(Retired::Trajectory(old));
-                }
-                if self.state == ServoState::Moving {
-                    self.end_motion(Some(StopCause::Requested));
-                }
-                self.state = ServoState::Moving;
-                self.start_motion();
+                self.start_move(trajectory, Some(guard))
             }
             Command::Hold | Command::Stop => {
                 let is_hold = matches!(command, Command::Hold);
@@ -116,7 +95,16 @@ impl<A: ArmIo + CycleClock, C: Controller> ServoLoop<A, C> {
                 self.wrench.start_tare(samples);
             }
             Command::SetForceTarget(target) => match target {
-                None => self.force_target = None,
+                None => {
+                    if self.force_target.take().is_some() {
+                        self.end_contact_phase();
+                        if self.state == ServoState::Holding {
+                            // Position control again where the arm is, not where the hold
+                            // was before it pressed: the release does not jump.
+                            self.setpoints.hold_at(self.measurement.q);
+                        }
+                    }
+                }
                 Some(target) => {
                     if !self.wrench.status().fitted {
                         return self.port.reject(Rejection::NoWrenchSensor);
@@ -134,6 +122,8 @@ impl<A: ArmIo + CycleClock, C: Controller> ServoLoop<A, C> {
                         return self.port.reject(Rejection::InvalidForceTarget);
                     }
                     self.force_target = Some(target);
+                    self.guard = None;
+                    self.start_contact_phase(Pressing::Target(target));
                 }
             },
             Command::SetController(controller) => {
@@ -159,6 +149,53 @@ impl<A: ArmIo + CycleClock, C: Controller> ServoLoop<A, C> {
                     self.state = ServoState::PoweredOff;
                 }
             }
+        }
+    }
+
+    /// Starts following `trajectory`, guarded by `guard` if set: refused in a fault, while
+    /// stopping or streaming, uncalibrated, or when it does not start at the setpoint.
+    fn start_move(
+        &mut self,
+        trajectory: Box<dyn puma_traj::Trajectory>,
+        guard: Option<ContactGuard>,
+    ) {
+        if self.state.is_fault() || self.state == ServoState::Stopping {
+            return self.port.reject(self.in_fault_rejection());
+        }
+        if matches!(self.state, ServoState::PoweredOff | ServoState::Calibrating) {
+            return self.port.reject(Rejection::NotCalibrated);
+        }
+        if self.state == ServoState::Streaming {
+            return self.port.reject(Rejection::Busy {
+                state: self.state.name(),
+            });
+        }
+        let start = trajectory.sample(0.0).q;
+        for i in 0..N_JOINTS {
+            let d = (start[i] - self.setpoints.setpoint.q[i]).abs();
+            if exceeds(d, 1e-3) {
+                return self.port.reject(Rejection::TrajectoryStartMismatch {
+                    joint: i + 1,
+                    distance_rad: d,
+                });
+            }
+        }
+        let count = self.port.heartbeat.count();
+        if let Some(old) = self.setpoints.start_trajectory(trajectory, count) {
+            self.port.retire(Retired::Trajectory(old));
+        }
+        if self.state == ServoState::Moving {
+            self.end_motion(Some(StopCause::Requested));
+        }
+        self.state = ServoState::Moving;
+        self.start_motion();
+        self.guard = guard;
+        match (guard, self.force_target) {
+            (Some(guard), _) => self.start_contact_phase(Pressing::Guard(guard)),
+            // A motion under a force target has figures of its own (a slide's, after the
+            // press that started the phase before it).
+            (None, Some(target)) => self.start_contact_phase(Pressing::Target(target)),
+            (None, None) => self.end_contact_phase(),
         }
     }
 

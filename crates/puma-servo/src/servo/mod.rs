@@ -26,6 +26,7 @@ use crate::aftermath::{Aftermath, FaultRecord};
 use crate::clock::TickClock;
 use crate::command::{CalibrationOutcome, Command, CommandPort, Retired, ServoHandle};
 use crate::config::ServoConfig;
+use crate::contact::{ContactGuard, ContactPhaseKind, ContactStats, ContactTick, Pressing};
 use crate::figures::{MotionStats, MotionTick};
 use crate::log::{log_ring, LogDrain, LogProducer, LogSummary, TickRecord};
 use crate::measure::Measurement;
@@ -84,6 +85,9 @@ pub struct Status {
     pub wrench: WrenchStatus,
     /// Whether the motion is force-controlled (a force target is set).
     pub force_controlled: bool,
+    /// The current or last contact phase's figures (a guarded move, or a force-controlled
+    /// phase).
+    pub contact: ContactStats,
 }
 
 /// The calibration under way, and who waits for its outcome.
@@ -126,6 +130,11 @@ pub struct ServoLoop<A: ArmIo + CycleClock, C: Controller = AnyController> {
     wrench: WrenchMeasurement,
     /// The force target of the motions, while they are force-controlled.
     force_target: Option<ForceTarget>,
+    /// The guard of the guarded move under way.
+    guard: Option<ContactGuard>,
+    /// The current or last contact phase's figures, and how it presses while it is active.
+    contact: ContactStats,
+    pressing: Option<Pressing>,
 }
 
 fn arr(v: &JointVector) -> [f64; N_JOINTS] {
@@ -193,6 +202,9 @@ impl<A: ArmIo + CycleClock, C: Controller> ServoLoop<A, C> {
             violations: ViolationSet::EMPTY,
             wrench: WrenchMeasurement::new(config.wrench_sensor.clone()),
             force_target: None,
+            guard: None,
+            contact: ContactStats::default(),
+            pressing: None,
             config,
         })
     }
@@ -281,6 +293,7 @@ impl<A: ArmIo + CycleClock, C: Controller> ServoLoop<A, C> {
             violations: self.violations,
             wrench: *self.wrench.status(),
             force_controlled: self.force_target.is_some(),
+            contact: self.contact,
         }
     }
 
@@ -413,7 +426,9 @@ impl<A: ArmIo + CycleClock, C: Controller> ServoLoop<A, C> {
         ) {
             // Stops, faults and power-off drop the force target: a stop never pushes.
             self.force_target = None;
+            self.guard = None;
         }
+        self.watch_guard();
 
         // The supervisor's checks on the measurement and the setpoint.
         let observation = Observation {
@@ -439,7 +454,8 @@ impl<A: ArmIo + CycleClock, C: Controller> ServoLoop<A, C> {
             },
             wrench: self.wrench.status(),
             contact_on_tool: self.wrench.on_tool_base(),
-            force_controlled: self.force_target.is_some(),
+            // A guarded move relies on the sensor as much as a force-controlled one.
+            force_controlled: self.force_target.is_some() || self.guard.is_some(),
         };
         let mut findings = self
             .supervisor
@@ -489,9 +505,70 @@ impl<A: ArmIo + CycleClock, C: Controller> ServoLoop<A, C> {
             self.state.drives_arm(),
             self.violations,
         );
+        self.account_contact(now, dt);
         self.push_log(inputs.timestamp_ns, lateness_us);
         self.account_motion(now, dt);
         self.clock.end_tick(tick_start);
+    }
+
+    /// Ends a guarded move whose guard tripped this tick: the arm held where it is measured,
+    /// the motion's cause `contact`.
+    fn watch_guard(&mut self) {
+        let Some(guard) = self.guard else { return };
+        if self.state != ServoState::Moving {
+            self.guard = None;
+            return;
+        }
+        let stale_limit_s = self.supervisor.limits().wrench_stale_s;
+        let Some(applied) = self.wrench.applied(stale_limit_s) else {
+            return;
+        };
+        let force_n = guard.force_along(&applied);
+        if force_n >= guard.threshold_n {
+            self.guard = None;
+            self.retire_trajectory();
+            self.setpoints.hold_at(self.measurement.q);
+            self.state = ServoState::Holding;
+            self.pending_stop_cause = Some(StopCause::ContactMade { force_n });
+        }
+    }
+
+    /// Starts a contact phase pressing as `pressing` (a guarded move or a force target).
+    fn start_contact_phase(&mut self, pressing: Pressing) {
+        let kind = match pressing {
+            Pressing::Guard(_) => ContactPhaseKind::Guarded,
+            Pressing::Target(_) => ContactPhaseKind::ForceControlled,
+        };
+        self.contact =
+            ContactStats::start(self.contact.phase_id, kind, &pressing, self.clock.now_s());
+        self.pressing = Some(pressing);
+    }
+
+    fn end_contact_phase(&mut self) {
+        self.contact.end();
+        self.pressing = None;
+    }
+
+    /// Adds this tick to the contact phase's figures while the loop drives the arm; a phase
+    /// ends when the arm is no longer driven, or a force-controlled one when its target was
+    /// dropped (a stop, a fault).
+    fn account_contact(&mut self, now: f64, dt: f64) {
+        let Some(pressing) = self.pressing else {
+            return;
+        };
+        let target_dropped = matches!(pressing, Pressing::Target(_)) && self.force_target.is_none();
+        if !self.state.drives_arm() || target_dropped {
+            return self.end_contact_phase();
+        }
+        let tick = ContactTick {
+            t_s: now,
+            dt_s: dt,
+            q: &self.measurement.q,
+            q_des: &self.setpoints.setpoint.q,
+            tau_nm: &self.actuation.tau,
+            applied: self.wrench.applied(self.supervisor.limits().wrench_stale_s),
+        };
+        self.contact.accumulate(&tick, &pressing, &self.model);
     }
 
     /// The card did not answer: amplifiers off and brakes on (as far as the card still
@@ -595,6 +672,7 @@ impl<A: ArmIo + CycleClock, C: Controller> ServoLoop<A, C> {
     fn begin_stop(&mut self, reason: Option<FaultReason>, now: f64) {
         // A stop never pushes: the force target goes with the motion.
         self.force_target = None;
+        self.guard = None;
         if let Some(run) = self.calibration.as_mut() {
             run.calibrator.stop();
         }
@@ -686,6 +764,8 @@ impl<A: ArmIo + CycleClock, C: Controller> ServoLoop<A, C> {
             violations: self.violations.bits(),
             wrench_reading: self.wrench.status().reading,
             wrench_applied: self.wrench.status().applied_base,
+            force_controlled: self.force_target.is_some(),
+            in_contact: self.contact.active && self.contact.in_contact,
         };
         self.log.push(record);
     }

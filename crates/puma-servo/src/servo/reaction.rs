@@ -59,6 +59,7 @@ impl<A: ArmIo + CycleClock, C: Controller> ServoLoop<A, C> {
         }
         self.begin_record(reason, now);
         self.force_target = None;
+        self.guard = None;
         self.abandon_calibration(reason);
         self.retire_trajectory();
         self.state = ServoState::Fault { reason };
