@@ -169,7 +169,7 @@ pub fn straight_line(
     check(
         "sample period (s)",
         sample_period_s,
-        sample_period_s >= 1e-4 && sample_period_s <= 0.1,
+        (1e-4..=0.1).contains(&sample_period_s),
         "0.1 ms to 100 ms",
     )?;
     let profile = LineProfile::new(length_m, speed_m_s, ramp_s);
