@@ -37,7 +37,8 @@ impl TaskError {
         let jacobian_des = model.jacobian(q_des);
         let twist_des = jacobian_des * qd_des;
         let dp = desired.translation.vector - actual.translation.vector;
-        let dr = (desired.rotation * actual.rotation.inverse()).scaled_axis();
+        let dr =
+            puma_model::rotation::rotation_vector(&(desired.rotation * actual.rotation.inverse()));
         Self {
             jacobian,
             jacobian_des,

@@ -53,6 +53,7 @@ pub mod kinematics;
 pub mod model;
 pub mod params;
 pub mod reference;
+pub mod rotation;
 pub mod tool;
 pub mod wrench;
 
@@ -74,7 +75,7 @@ pub use params::{
     ArmParams, DhConvention, DirectionalTorque, ParamError, Placement, ReferenceFrames, ToReference,
 };
 pub use poses::NamedPose;
-pub use tool::{MountedTool, Tool, ToolError};
+pub use tool::{tool_down_at, MountedTool, Tool, ToolError};
 pub use wrench::Wrench;
 
 /// Named postures of the arm: READY, ZERO, NOMINAL, STRETCHED (Robotics Toolbox's `qr`, `qz`,

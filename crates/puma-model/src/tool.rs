@@ -332,6 +332,16 @@ impl MountedTool {
     }
 }
 
+/// The tool centre point at `position_m` (base frame) with the tool's z axis pointing straight
+/// down (base `-z`, its x axis along base `x`): the posture of contact tasks on a horizontal
+/// surface.
+pub fn tool_down_at(position_m: [f64; 3]) -> Pose {
+    Pose::from_parts(
+        Vector3::from(position_m).into(),
+        Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+    )
+}
+
 impl Model {
     /// Mounts `tool`: the tool transform becomes its tool centre point (so [`Model::fk`] and
     /// the Jacobians answer there), its sensor and carried body join the last link as a payload,
@@ -348,6 +358,22 @@ impl Model {
     pub fn mounted_tool(&self) -> Option<&MountedTool> {
         self.mounted_tool.as_ref()
     }
+
+    /// Replaces the mass and centre of mass (sensor frame, m) of what the mounted tool's
+    /// sensor carries, its rotational inertia kept: the figures a tool identification found
+    /// rather than the tool file's. The dynamics follow (the payload is rebuilt in place, no
+    /// heap). Returns `false`, changing nothing, when no tool is mounted.
+    #[must_use]
+    pub fn set_carried_load(&mut self, mass_kg: f64, com_in_sensor_m: Vector3<f64>) -> bool {
+        let Some(mounted) = self.mounted_tool.as_mut() else {
+            return false;
+        };
+        mounted.carried.mass_kg = mass_kg;
+        mounted.carried.com_m = com_in_sensor_m;
+        let payload = mounted.payload();
+        self.set_payload(Some(payload));
+        true
+    }
 }
 
 #[cfg(test)]
@@ -355,6 +381,44 @@ mod tests {
     use super::*;
     use crate::JointVector;
     use nalgebra::Point3;
+
+    #[test]
+    fn a_carried_load_replaced_moves_the_weight_and_the_gravity_torques() {
+        let mut model = Model::puma560();
+        assert!(
+            !model.set_carried_load(1.0, Vector3::zeros()),
+            "no tool mounted"
+        );
+        model.mount_tool(&Tool::probe());
+        let q = JointVector::new(0.3, -0.6, 0.4, 0.2, 0.9, -0.4);
+        let before = model.gravity(&q);
+        let mounted = model.mounted_tool().unwrap().clone();
+        let com = mounted.carried.com_m + Vector3::new(0.0, 0.02, 0.0);
+        assert!(model.set_carried_load(mounted.carried.mass_kg + 0.4, com));
+        let after = model.gravity(&q);
+        // The change is the gravity torque of the difference: 0.4 kg at the old centre of mass
+        // plus the old mass moved by 2 cm, computed as a point payload of its own.
+        let world_from_sensor = model.fk(&q) * model.mounted_tool().unwrap().tcp_from_sensor();
+        let w = model
+            .mounted_tool()
+            .unwrap()
+            .weight_at_sensor(&world_from_sensor.rotation, &model.gravity_acceleration());
+        assert!((w.force_n.norm() - (mounted.carried.mass_kg + 0.4) * 9.81).abs() < 0.05);
+        let extra = |m: f64, c: Vector3<f64>| {
+            let mut r = Model::puma560();
+            r.set_tool(mounted.flange_from_tcp);
+            let in_flange = mounted.flange_from_sensor * nalgebra::Point3::from(c);
+            r.set_payload(Some(Payload {
+                mass_kg: m,
+                com_in_flange_m: in_flange.coords,
+                inertia_com_kg_m2: nalgebra::Matrix3::zeros(),
+            }));
+            r.gravity(&q) - Model::puma560().gravity(&q)
+        };
+        let expected = before + extra(mounted.carried.mass_kg + 0.4, com)
+            - extra(mounted.carried.mass_kg, mounted.carried.com_m);
+        assert!((after - expected).amax() < 1e-9, "{after} vs {expected}");
+    }
 
     #[test]
     fn the_probe_loads_and_mounts() {

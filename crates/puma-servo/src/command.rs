@@ -53,6 +53,16 @@ pub enum Command<C = AnyController> {
     /// pushes. Needs a tared wrist sensor. Starts a contact phase, as does every motion started
     /// under a force target ([`crate::Status::contact`]).
     SetForceTarget(Option<puma_control::ForceTarget>),
+    /// Replace what the mounted tool's sensor carries (mass, centre of mass in the sensor's
+    /// frame), as a tool identification found it, in the loop's model and the supervisor's:
+    /// the weight compensation of the wrist sensor and the dynamics follow. Only while holding
+    /// without a force target; tare again afterwards (the bias was found with the old weight).
+    SetToolLoad {
+        /// Mass (kg, 0 to 20).
+        mass_kg: f64,
+        /// Centre of mass in the sensor's frame (m, each within 1 m).
+        com_in_sensor_m: [f64; 3],
+    },
 }
 
 /// One teleoperation command as the loop reads it: the desired twist of the tool point in base

@@ -20,6 +20,16 @@ use serde::{Deserialize, Serialize};
 /// noise alone never counts as contact, and a fifth of the usual 10 N set-point.
 pub const CONTACT_THRESHOLD_N: f64 = 1.0;
 
+/// Time constant of the low-pass on the normal force that decides contact (s): one sample's
+/// spike (the wrist's stick-slip shakes the tool, about 1 N for a tick on the simulated arm)
+/// moves it a fifth of the way, a contact's steady force passes within a few milliseconds.
+pub const CONTACT_FILTER_S: f64 = 0.005;
+
+/// Consecutive ticks the force must stay at a guard's threshold to trip it: two, so one
+/// sample's spike does not end an approach, at the cost of one more millisecond of pressing
+/// (0.02 mm at 20 mm/s).
+pub const GUARD_TICKS: u32 = 2;
+
 /// The condition that ends a guarded move: the force the tool applies to the world along
 /// `direction` (base axes, usually the direction of the approach) reaching `threshold_n`.
 /// When it trips, the loop holds the arm where it is measured that tick (the setpoint jumps to
@@ -101,7 +111,9 @@ pub struct ContactStats {
     pub set_point_n: f64,
     /// The normal force of the last tick (N; 0 without a usable sample).
     pub normal_force_n: f64,
-    /// Whether the last tick was in contact (normal force at or above
+    /// The normal force low-passed over [`CONTACT_FILTER_S`] (N): what decides contact.
+    pub normal_force_filtered_n: f64,
+    /// Whether the last tick was in contact (the filtered normal force at or above
     /// [`CONTACT_THRESHOLD_N`]).
     pub in_contact: bool,
     /// Arm time of the first tick in contact (s).
@@ -242,7 +254,13 @@ impl ContactStats {
 
         let was_in_contact = self.in_contact;
         self.normal_force_n = normal_force;
-        self.in_contact = normal_force >= CONTACT_THRESHOLD_N;
+        let alpha = if self.ticks == 1 {
+            1.0
+        } else {
+            tick.dt_s / (CONTACT_FILTER_S + tick.dt_s)
+        };
+        self.normal_force_filtered_n += alpha * (normal_force - self.normal_force_filtered_n);
+        self.in_contact = self.normal_force_filtered_n >= CONTACT_THRESHOLD_N;
         self.peak_force_n = self.peak_force_n.max(normal_force);
         if self.in_contact {
             self.in_contact_s += tick.dt_s;
@@ -320,7 +338,8 @@ mod tests {
     }
 
     /// Figures over chosen ticks against the same sums done by hand: a press at 10 N whose
-    /// measured force goes 0, 4, 9, 11, 0.5 (contact lost), 10 N.
+    /// measured force is 10 N for 20 ticks, 0 for 20 (contact lost once the 5 ms low-pass has
+    /// fallen below 1 N: 10 (5/6)^k < 1 from the 13th tick), 10 N for 20 again.
     #[test]
     fn force_figures_are_the_sums_of_the_ticks() {
         let model = Model::puma560();
@@ -333,27 +352,37 @@ mod tests {
         // The measured pose 1 mrad off on joint 1 alone: a horizontal error of r * 1e-3.
         let q = q_des + JointVector::new(1e-3, 0.0, 0.0, 0.0, 0.0, 0.0);
         let tau = JointVector::new(1.0, -50.0, 20.0, 0.5, -0.3, 0.1);
-        let forces = [0.0, 4.0, 9.0, 11.0, 0.5, 10.0];
+        let forces: Vec<f64> = (0..60)
+            .map(|k| if (20..40).contains(&k) { 0.0 } else { 10.0 })
+            .collect();
+        let mut peak_seen = 0.0f64;
         for (k, f) in forces.iter().enumerate() {
             s.accumulate(
                 &tick(1.001 + 0.001 * k as f64, &q, &q_des, &tau, Some(-f)),
                 &pressing,
                 &model,
             );
+            peak_seen = peak_seen.max(*f);
+            if k == 31 {
+                assert!(s.in_contact, "12 ticks at 0 N: still above 1 N filtered");
+            }
+            if k == 32 {
+                assert!(!s.in_contact, "13 ticks at 0 N: 10 (5/6)^13 = 0.93 N");
+            }
         }
-        let errors: Vec<f64> = forces.iter().map(|f| 10.0 - f).collect();
-        let rms = (errors.iter().map(|e| e * e).sum::<f64>() / 6.0).sqrt();
+        // The error is 10 N over the 20 ticks at 0 N.
+        let rms = (20.0 * 100.0 / 60.0f64).sqrt();
         assert!((s.force_rms_error_n - rms).abs() < 1e-9, "{s:?}");
         assert!((s.force_max_error_n - 10.0).abs() < 1e-12);
-        assert!((s.peak_force_n - 11.0).abs() < 1e-12);
+        assert!((s.peak_force_n - peak_seen).abs() < 1e-12);
         assert!((s.normal_force_n - 10.0).abs() < 1e-12 && s.in_contact);
-        // In contact at 4, 9, 11 and 10 N; lost once (at 0.5 N), for one tick.
-        assert!((s.in_contact_s - 0.004).abs() < 1e-12);
-        assert!((s.contact_lost_s - 0.001).abs() < 1e-12);
+        // Lost for 8 ticks (the 13th to the 20th at 0 N), once; in contact the other 52.
+        assert!((s.in_contact_s - 0.052).abs() < 1e-12, "{s:?}");
+        assert!((s.contact_lost_s - 0.008).abs() < 1e-12, "{s:?}");
         assert_eq!(s.contact_losses, 1);
-        assert!((s.contact_t_s.unwrap() - 1.002).abs() < 1e-12);
-        assert_eq!(s.ticks, 6);
-        assert!((s.duration_s - 0.006).abs() < 1e-12);
+        assert!((s.contact_t_s.unwrap() - 1.001).abs() < 1e-12);
+        assert_eq!(s.ticks, 60);
+        assert!((s.duration_s - 0.060).abs() < 1e-12);
         // The position error is horizontal (x, y position-controlled, z pressed).
         let a = model.fk(&q).translation.vector;
         let b = model.fk(&q_des).translation.vector;
@@ -382,7 +411,8 @@ mod tests {
                 &model,
             );
         }
-        assert_eq!(s.contact_t_s, Some(0.003));
+        // Filtered: 0, 0.03, 0.28, 1.23 N: contact from the fourth tick.
+        assert!((s.contact_t_s.unwrap() - 0.004).abs() < 1e-12, "{s:?}");
         let p: [f64; 3] = model.fk(&q).translation.vector.into();
         assert_eq!(s.contact_point_m, Some(p));
         assert!((s.peak_force_n - 6.0).abs() < 1e-12);

@@ -94,7 +94,10 @@ pub mod wrench;
 pub use aftermath::FaultRecord;
 pub use command::{Command, Heartbeat, ServoHandle, StreamTarget};
 pub use config::ServoConfig;
-pub use contact::{ContactGuard, ContactPhaseKind, ContactStats, CONTACT_THRESHOLD_N};
+pub use contact::{
+    ContactGuard, ContactPhaseKind, ContactStats, CONTACT_FILTER_S, CONTACT_THRESHOLD_N,
+    GUARD_TICKS,
+};
 pub use figures::{MotionStats, MotionTick};
 pub use log::{LogFiles, LogSummary, TickRecord};
 pub use node::{ServoRunSummary, ServoThread, StatusReader, ThreadOptions};

@@ -128,6 +128,10 @@ pub enum Rejection {
     /// A contact guard whose direction is not a unit vector or whose threshold is not a
     /// finite positive force.
     InvalidContactGuard,
+    /// A tool load while no tool is mounted on the loop's model.
+    NoToolMounted,
+    /// A tool load with a mass outside 0 to 20 kg or a centre of mass not finite or beyond 1 m.
+    InvalidToolLoad,
     /// A tare while the arm moves: the tare needs the arm held at rest.
     NotAtRest {
         /// The fastest joint's speed (rad/s).

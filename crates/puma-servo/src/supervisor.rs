@@ -206,6 +206,16 @@ pub struct Supervisor {
 }
 
 impl Supervisor {
+    /// Replaces the mounted tool's carried load in the collision observer's model, as
+    /// [`Model::set_carried_load`] does; `false` when that model has no tool mounted.
+    pub(crate) fn set_carried_load(
+        &mut self,
+        mass_kg: f64,
+        com_in_sensor_m: nalgebra::Vector3<f64>,
+    ) -> bool {
+        self.model.set_carried_load(mass_kg, com_in_sensor_m)
+    }
+
     /// A supervisor with `limits` for a loop at `rate_hz`; `model` is the nominal model the
     /// collision observer runs on.
     /// `velocity_filter_hz` is the corner of the loop's velocity filter, whose error the

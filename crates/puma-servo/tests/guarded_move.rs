@@ -12,7 +12,7 @@ use puma_hw::{CalibrationOptions, IoConfig};
 use puma_model::{JointVector, Tool};
 use puma_servo::{
     Command, ContactGuard, ContactPhaseKind, FaultReason, Rejection, ServoConfig, ServoHandle,
-    ServoLoop, ServoState, CONTACT_THRESHOLD_N,
+    ServoLoop, ServoState, CONTACT_FILTER_S, CONTACT_THRESHOLD_N,
 };
 use puma_sim::{FaultKind, Scene, SimOptions, SimulatedArm};
 use puma_traj::line::straight_line;
@@ -201,6 +201,7 @@ fn a_force_phase_figures_are_those_of_its_ticks_and_the_release_does_not_jump() 
         .send(Command::SetForceTarget(Some(ForceTarget::press_down(10.0))))
         .is_ok());
     let (mut n, mut sum_sq, mut max_err, mut in_contact_ticks) = (0u64, 0.0, 0.0f64, 0u64);
+    let mut filtered_n = 0.0;
     for _ in 0..2000 {
         servo.run_ticks(1);
         let s = servo.status();
@@ -209,7 +210,14 @@ fn a_force_phase_figures_are_those_of_its_ticks_and_the_release_does_not_jump() 
         n += 1;
         sum_sq += err * err;
         max_err = max_err.max(err);
-        if -s.wrench.applied_base[2] >= CONTACT_THRESHOLD_N {
+        // The 5 ms low-pass that decides contact, from the first tick's value.
+        let alpha = if n == 1 {
+            1.0
+        } else {
+            0.001 / (CONTACT_FILTER_S + 0.001)
+        };
+        filtered_n += alpha * (-s.wrench.applied_base[2] - filtered_n);
+        if filtered_n >= CONTACT_THRESHOLD_N {
             in_contact_ticks += 1;
         }
     }

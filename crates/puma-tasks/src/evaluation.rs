@@ -83,8 +83,10 @@ impl Evaluation {
         let reached = model.fk(&q);
         let goal = model.fk(goal_q);
         let dp: Vector3<f64> = goal.translation.vector - reached.translation.vector;
-        let angle = goal.rotation.angle_to(&reached.rotation);
-        let reason = match (cancelled, motion.stop_cause) {
+        let angle = puma_model::rotation::angle_between(&goal.rotation, &reached.rotation);
+        // A guarded move that made contact reached its goal.
+        let stop_cause = motion.stop_cause.filter(|c| *c != "contact");
+        let reason = match (cancelled, stop_cause) {
             (_, Some(c)) if c != "requested" => Some(c.to_string()),
             (Some(why), _) => Some(why.to_string()),
             (None, c) => c.map(|c| c.to_string()),

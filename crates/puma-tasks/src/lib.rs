@@ -25,6 +25,7 @@
 pub mod error;
 pub mod evaluation;
 pub mod executor;
+pub mod identification;
 pub mod link;
 pub mod planning;
 pub mod requests;

@@ -282,6 +282,27 @@ impl<C: ControllerSet + From<AnyController>> LocalArm<C> {
                 let path = path.to_path()?;
                 self.command(Command::Move(Box::new(path))).map(|_| None)
             }
+            ControlRequest::FollowUntilContact { path, guard } => {
+                let path = path.to_path()?;
+                self.command(Command::MoveUntilContact {
+                    trajectory: Box::new(path),
+                    guard: *guard,
+                })
+                .map(|_| None)
+            }
+            ControlRequest::ForceTarget { target } => {
+                let target = target.as_ref().map(|t| t.to_target()).transpose()?;
+                self.command(Command::SetForceTarget(target)).map(|_| None)
+            }
+            ControlRequest::ToolLoad {
+                mass_kg,
+                com_in_sensor_m,
+            } => self
+                .command(Command::SetToolLoad {
+                    mass_kg: *mass_kg,
+                    com_in_sensor_m: *com_in_sensor_m,
+                })
+                .map(|_| None),
             ControlRequest::Hold => self.command(Command::Hold).map(|_| None),
             // `request` answers a tare with its summary; here only its success counts.
             ControlRequest::Tare { samples } => self.tare(*samples).map(|_| None),

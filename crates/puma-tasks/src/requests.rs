@@ -12,7 +12,7 @@ use crate::wire::{
 };
 
 /// The task names, as in `puma/<arm>/task/<name>`.
-pub const TASK_NAMES: [&str; 10] = [
+pub const TASK_NAMES: [&str; 15] = [
     "calibrate",
     "home",
     "move",
@@ -23,6 +23,11 @@ pub const TASK_NAMES: [&str; 10] = [
     "controller",
     "cancel",
     "tare",
+    "guarded-move",
+    "press",
+    "slide",
+    "retract",
+    "identify-tool",
 ];
 
 /// Where a move goes.
@@ -94,6 +99,24 @@ pub enum Task {
         /// Samples to average (10 to 10 000; default 200, 0.2 s at 1 kHz).
         samples: u32,
     },
+    /// Move the tool point straight along `direction` until it touches something: the loop
+    /// stops the arm within one sensor sample of the force reaching the threshold and holds it
+    /// there; the outcome's `contact` has the contact point and the impact peak.
+    GuardedMove(GuardedMove),
+    /// Press along `direction` with `force_n` for `duration_s` (the tool in contact), with the
+    /// controller in use (a force controller: `hybrid`, `hybrid-osc`, `impedance`); the force
+    /// target stays set when the task ends, so a `slide` can follow.
+    Press(Press),
+    /// Move the tool point straight by `displacement_m` keeping the force target that is set
+    /// (a `press` before it); the outcome's `contact` has the force error, the losses of
+    /// contact and the tracking error in the motion directions.
+    Slide(Slide),
+    /// Drop the force target (position control where the arm is) and move the tool point
+    /// straight up by `distance_m`, away from the surface.
+    Retract(Retract),
+    /// Find the mass and centre of mass the wrist sensor carries, and its bias, from static
+    /// poses of the wrist around the present one; `apply` them to the loop's model and tare.
+    IdentifyTool(IdentifyTool),
     /// Cancel one queued or running task, or all.
     Cancel {
         /// The task; `None` for all.
@@ -115,8 +138,70 @@ impl Task {
             Task::Controller(_) => "controller",
             Task::Cancel { .. } => "cancel",
             Task::Tare { .. } => "tare",
+            Task::GuardedMove(_) => "guarded-move",
+            Task::Press(_) => "press",
+            Task::Slide(_) => "slide",
+            Task::Retract(_) => "retract",
+            Task::IdentifyTool(_) => "identify-tool",
         }
     }
+}
+
+/// A guarded move's settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct GuardedMove {
+    /// Unit direction of the approach, base axes (default straight down, `[0, 0, -1]`).
+    pub direction: [f64; 3],
+    /// Approach speed (m/s, up to 0.1; default 0.02).
+    pub speed_m_s: f64,
+    /// Force along the direction that ends the move (N, 0.5 to 50; default 2).
+    pub force_threshold_n: f64,
+    /// Longest approach (m, up to 0.3; default 0.1): no contact by then is a failure.
+    pub max_distance_m: f64,
+    /// Time held after contact before the impact is measured (s, up to 5; default 0.3).
+    pub settle_s: f64,
+}
+
+/// A press's settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Press {
+    /// The normal force (N, 0.5 to 60; default 10).
+    pub force_n: f64,
+    /// How long (s of arm time, up to 600; default 1).
+    pub duration_s: f64,
+    /// Unit direction the tool pushes in, base axes (default down, `[0, 0, -1]`).
+    pub direction: [f64; 3],
+}
+
+/// A slide's settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Slide {
+    /// Displacement of the tool point (m, base axes, 1 mm to 1 m); its component along the
+    /// pressing direction is the force controller's, not the path's.
+    pub displacement_m: [f64; 3],
+    /// Speed along it (m/s, up to 0.2; default 0.05).
+    pub speed_m_s: f64,
+}
+
+/// A retract's settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Retract {
+    /// Distance straight up, base `+z` (m, 1 mm to 0.3 m; default 0.03).
+    pub distance_m: f64,
+    /// Speed (m/s, up to 0.1; default 0.02).
+    pub speed_m_s: f64,
+}
+
+/// A tool identification's settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct IdentifyTool {
+    /// Tilt of the wrist (joint 5) and turn of the flange (joint 6) between the poses (rad,
+    /// 0.2 to 1.2; default 0.5).
+    pub tilt_rad: f64,
+    /// Readings averaged at each pose (10 to 5000; default 200).
+    pub samples: u32,
+    /// Give the loop's model the mass and centre of mass found, then tare (default true).
+    pub apply: bool,
 }
 
 /// How a task joins the queue.
@@ -210,6 +295,83 @@ struct FollowBody {
     path: PathSpec,
     #[serde(default)]
     approach: Option<bool>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct GuardedMoveBody {
+    #[serde(default)]
+    direction: Option<[f64; 3]>,
+    #[serde(default)]
+    speed_m_s: Option<f64>,
+    #[serde(default)]
+    force_threshold_n: Option<f64>,
+    #[serde(default)]
+    max_distance_m: Option<f64>,
+    #[serde(default)]
+    settle_s: Option<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PressBody {
+    #[serde(default)]
+    force_n: Option<f64>,
+    #[serde(default)]
+    duration_s: Option<f64>,
+    #[serde(default)]
+    direction: Option<[f64; 3]>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct SlideBody {
+    displacement_m: [f64; 3],
+    #[serde(default)]
+    speed_m_s: Option<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RetractBody {
+    #[serde(default)]
+    distance_m: Option<f64>,
+    #[serde(default)]
+    speed_m_s: Option<f64>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct IdentifyToolBody {
+    #[serde(default)]
+    tilt_rad: Option<f64>,
+    #[serde(default)]
+    samples: Option<u32>,
+    #[serde(default)]
+    apply: Option<bool>,
+}
+
+/// A unit direction from `field`'s three finite numbers (normalised; not zero).
+fn direction(field: &str, v: Option<[f64; 3]>) -> Result<[f64; 3], TaskError> {
+    let d = v.unwrap_or([0.0, 0.0, -1.0]);
+    let norm = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+    if !norm.is_finite() || norm < 1e-6 {
+        return Err(TaskError::invalid(
+            field,
+            format!("{d:?}: expected a non-zero direction of finite numbers"),
+        ));
+    }
+    Ok(d.map(|c| c / norm))
+}
+
+fn in_range(
+    field: &str,
+    v: Option<f64>,
+    default: f64,
+    low: f64,
+    high: f64,
+) -> Result<f64, TaskError> {
+    finite_in(field, v.unwrap_or(default), low, high, true)
 }
 
 #[derive(Deserialize)]
@@ -398,6 +560,72 @@ pub fn parse_task(name: &str, payload: &[u8]) -> Result<TaskRequest, TaskError> 
                 spec.build()?;
             }
             Task::Controller(spec)
+        }
+        "guarded-move" => {
+            let b: GuardedMoveBody = body(rest)?;
+            Task::GuardedMove(GuardedMove {
+                direction: direction("direction", b.direction)?,
+                speed_m_s: in_range("speed_m_s", b.speed_m_s, 0.02, 0.0, 0.1)?,
+                force_threshold_n: in_range(
+                    "force_threshold_n",
+                    b.force_threshold_n,
+                    2.0,
+                    0.4,
+                    50.0,
+                )?,
+                max_distance_m: in_range("max_distance_m", b.max_distance_m, 0.1, 0.0, 0.3)?,
+                settle_s: finite_in("settle_s", b.settle_s.unwrap_or(0.3), 0.0, 5.0, false)?,
+            })
+        }
+        "press" => {
+            let b: PressBody = body(rest)?;
+            Task::Press(Press {
+                force_n: in_range("force_n", b.force_n, 10.0, 0.4, 60.0)?,
+                duration_s: in_range("duration_s", b.duration_s, 1.0, 0.0, MAX_PATH_DURATION_S)?,
+                direction: direction("direction", b.direction)?,
+            })
+        }
+        "slide" => {
+            let b: SlideBody = body(rest)?;
+            let d = b.displacement_m;
+            for (i, v) in d.iter().enumerate() {
+                finite_in(&format!("displacement_m[{i}]"), *v, -1.0, 1.0, false)?;
+            }
+            let length = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt();
+            if !(1e-3..=1.0).contains(&length) {
+                return Err(TaskError::invalid(
+                    "displacement_m",
+                    format!("{length} m long: expected 1 mm to 1 m"),
+                ));
+            }
+            Task::Slide(Slide {
+                displacement_m: d,
+                speed_m_s: in_range("speed_m_s", b.speed_m_s, 0.05, 0.0, 0.2)?,
+            })
+        }
+        "retract" => {
+            let b: RetractBody = body(rest)?;
+            let distance_m =
+                finite_in("distance_m", b.distance_m.unwrap_or(0.03), 1e-3, 0.3, false)?;
+            Task::Retract(Retract {
+                distance_m,
+                speed_m_s: in_range("speed_m_s", b.speed_m_s, 0.02, 0.0, 0.1)?,
+            })
+        }
+        "identify-tool" => {
+            let b: IdentifyToolBody = body(rest)?;
+            let samples = b.samples.unwrap_or(200);
+            if !(10..=5000).contains(&samples) {
+                return Err(TaskError::invalid(
+                    "samples",
+                    format!("{samples}: expected 10 to 5000"),
+                ));
+            }
+            Task::IdentifyTool(IdentifyTool {
+                tilt_rad: finite_in("tilt_rad", b.tilt_rad.unwrap_or(0.5), 0.2, 1.2, false)?,
+                samples,
+                apply: b.apply.unwrap_or(true),
+            })
         }
         "cancel" => {
             let b: CancelBody = body(rest)?;

@@ -5,10 +5,13 @@
 
 use puma_control::{
     AnyController, ComputedTorqueFull, ComputedTorquePaper, ControllerKind, ControllerSet,
-    OuterLoopGains, Pd, PdGravity,
+    ForceTarget, OuterLoopGains, Pd, PdGravity, TaskAxis,
 };
 use puma_model::{JointVector, N_JOINTS};
-use puma_servo::{FaultRecord, MotionStats, Rejection, ServoState, Status, WrenchStatus};
+use puma_servo::{
+    ContactGuard, ContactStats, FaultRecord, MotionStats, Rejection, ServoState, Status,
+    WrenchStatus,
+};
 use puma_traj::cartesian::HermitePath;
 use puma_traj::plan::KnotTrajectory;
 use puma_traj::{PlannedPath, Trajectory};
@@ -354,6 +357,127 @@ pub enum ControlRequest {
         /// Samples to average (10 to 10 000; at 1 kHz, 200 is 0.2 s).
         samples: u32,
     },
+    /// Follow a path that starts at the current setpoint until the tool touches something:
+    /// the loop holds the arm where the force along the guard's direction reaches its
+    /// threshold (the motion's cause `contact`).
+    FollowUntilContact {
+        /// The path.
+        path: PathSpec,
+        /// When to stop.
+        guard: ContactGuard,
+    },
+    /// Make the motions force-controlled (`null`: position control again, holding where the
+    /// arm is).
+    ForceTarget {
+        /// The target.
+        target: Option<ForceTargetSpec>,
+    },
+    /// Replace the mass and centre of mass (sensor frame) the mounted tool's sensor carries.
+    ToolLoad {
+        /// Mass (kg).
+        mass_kg: f64,
+        /// Centre of mass in the sensor's frame (m).
+        com_in_sensor_m: [f64; 3],
+    },
+}
+
+/// A force target as sent between nodes: the task frame's rotation in the base frame, the
+/// force-controlled axes by name, and the wrench the tool should apply along them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ForceTargetSpec {
+    /// The task frame's axes in the base frame as a unit quaternion `[w, x, y, z]` (default:
+    /// the base frame's axes).
+    #[serde(default)]
+    pub base_from_task_wxyz: Option<[f64; 4]>,
+    /// The force-controlled axes: `x`, `y`, `z`, `rx`, `ry`, `rz` (task frame).
+    pub force_axes: Vec<TaskAxis>,
+    /// The wrench the tool applies to the world, task axes, moment about the tool centre
+    /// point: `[Fx, Fy, Fz]` (N) then `[Tx, Ty, Tz]` (N m).
+    pub wrench: [f64; 6],
+}
+
+/// Largest force (N) and moment (N m) a force target may ask for: the supervisor's default
+/// contact-wrench limits (80 N, 8 N m), which a target must stay inside.
+pub const MAX_TARGET_FORCE_N: f64 = 80.0;
+/// See [`MAX_TARGET_FORCE_N`].
+pub const MAX_TARGET_TORQUE_NM: f64 = 8.0;
+
+impl ForceTargetSpec {
+    /// The wire form of a target.
+    pub fn from_target(target: &ForceTarget) -> Self {
+        let q = target.base_from_task.quaternion();
+        let names = [
+            TaskAxis::X,
+            TaskAxis::Y,
+            TaskAxis::Z,
+            TaskAxis::Rx,
+            TaskAxis::Ry,
+            TaskAxis::Rz,
+        ];
+        Self {
+            base_from_task_wxyz: Some([q.w, q.i, q.j, q.k]),
+            force_axes: names
+                .into_iter()
+                .filter(|a| target.force_axes[a.index()])
+                .collect(),
+            wrench: target.wrench.to_array(),
+        }
+    }
+
+    /// The target, checked: a unit quaternion (within 1e-6), at least one force axis, no
+    /// axis twice, finite wrench components within [`MAX_TARGET_FORCE_N`] and
+    /// [`MAX_TARGET_TORQUE_NM`].
+    pub fn to_target(&self) -> Result<ForceTarget, TaskError> {
+        let base_from_task = match self.base_from_task_wxyz {
+            None => nalgebra::UnitQuaternion::identity(),
+            Some([w, x, y, z]) => {
+                let q = nalgebra::Quaternion::new(w, x, y, z);
+                let norm = q.norm();
+                if !norm.is_finite() || (norm - 1.0).abs() > 1e-6 {
+                    return Err(TaskError::invalid(
+                        "base_from_task_wxyz",
+                        format!("norm {norm}: expected a unit quaternion"),
+                    ));
+                }
+                nalgebra::UnitQuaternion::from_quaternion(q)
+            }
+        };
+        if self.force_axes.is_empty() {
+            return Err(TaskError::invalid(
+                "force_axes",
+                "empty: name at least one of x, y, z, rx, ry, rz",
+            ));
+        }
+        let mut force_axes = [false; 6];
+        for a in &self.force_axes {
+            if force_axes[a.index()] {
+                return Err(TaskError::invalid(
+                    "force_axes",
+                    format!("{a:?} given twice"),
+                ));
+            }
+            force_axes[a.index()] = true;
+        }
+        for (k, v) in self.wrench.iter().enumerate() {
+            let limit = if k < 3 {
+                MAX_TARGET_FORCE_N
+            } else {
+                MAX_TARGET_TORQUE_NM
+            };
+            if !v.is_finite() || v.abs() > limit {
+                return Err(TaskError::invalid(
+                    &format!("wrench[{k}]"),
+                    format!("{v} outside [-{limit}, {limit}]"),
+                ));
+            }
+        }
+        Ok(ForceTarget {
+            base_from_task,
+            force_axes,
+            wrench: puma_model::Wrench::from_array(&self.wrench),
+        })
+    }
 }
 
 /// A control request with its envelope.
@@ -452,6 +576,10 @@ pub struct ArmState {
     /// Whether the motion is force-controlled (a force target is set).
     #[serde(default)]
     pub force_controlled: bool,
+    /// The current or last contact phase's figures (a guarded move, or a force-controlled
+    /// phase): impact peak, force error, time in and out of contact.
+    #[serde(default)]
+    pub contact: ContactStats,
 }
 
 /// The wrist sensor as published on `puma/<arm>/sensors/wrench`, at the state's rate: the
@@ -514,6 +642,11 @@ pub fn rejection_text(r: &Rejection) -> String {
         Rejection::InvalidForceTarget => {
             "force target: a number is not finite or the task frame is not a rotation".into()
         }
+        Rejection::NoToolMounted => "no tool is mounted on the arm's model".into(),
+        Rejection::InvalidToolLoad => {
+            "tool load: the mass must be 0 to 20 kg and the centre of mass finite, within 1 m"
+                .into()
+        }
         Rejection::InvalidContactGuard => {
             "contact guard: the direction is not a unit vector or the threshold not a positive force"
                 .into()
@@ -557,6 +690,7 @@ impl ArmState {
                 .unwrap_or(0),
             wrench: s.wrench.fitted.then_some(s.wrench),
             force_controlled: s.force_controlled,
+            contact: s.contact,
         }
     }
 }
@@ -585,6 +719,7 @@ pub(crate) fn test_state(motion: MotionStats) -> ArmState {
         published_unix_ns: 0,
         wrench: None,
         force_controlled: false,
+        contact: ContactStats::default(),
     }
 }
 

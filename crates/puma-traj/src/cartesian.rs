@@ -33,6 +33,9 @@ use crate::knots::{Knot, KnotFile};
 use crate::plan::{cubic_coefficients, plan, PlanError, PlanOptions, SegmentsError};
 use crate::{Setpoint, Trajectory};
 
+/// Shortest interval between two samples of a [`HermitePath`] (s).
+pub const MIN_SAMPLE_INTERVAL_S: f64 = 1e-6;
+
 /// Largest joint step allowed between consecutive samples (rad).
 pub const MAX_STEP_RAD: f64 = 0.2;
 
@@ -343,7 +346,9 @@ pub struct HermitePath {
 }
 
 impl HermitePath {
-    /// From samples `(t (s), q (rad), qd (rad/s))`, times from 0 and increasing.
+    /// From samples `(t (s), q (rad), qd (rad/s))`, times from 0 and increasing, each at least
+    /// [`MIN_SAMPLE_INTERVAL_S`] after the one before (a sliver of an interval would make the
+    /// Hermite's acceleration unbounded).
     pub fn new(samples: &[(f64, JointVector, JointVector)]) -> Result<Self, SegmentsError> {
         if samples.len() < 2 {
             return Err(SegmentsError::Arity {
@@ -367,7 +372,7 @@ impl HermitePath {
             let ok = if index == 0 {
                 *t == 0.0
             } else {
-                *t > samples[index - 1].0
+                *t >= samples[index - 1].0 + MIN_SAMPLE_INTERVAL_S
             };
             if !ok {
                 return Err(SegmentsError::NotIncreasing { index, t_s: *t });

@@ -174,7 +174,11 @@ pub fn straight_line(
     )?;
     let profile = LineProfile::new(length_m, speed_m_s, ramp_s);
     let duration = profile.duration_s();
-    let steps = (duration / sample_period_s).ceil() as usize;
+    // A last interval shorter than half a period joins the one before it: a duration that is
+    // a whole number of periods in decimal (2 s at 10 ms) is one in binary only up to rounding,
+    // and an interval of 1e-16 s between two samples would ask the Hermite for an infinite
+    // acceleration.
+    let steps = ((duration / sample_period_s) - 0.5).ceil().max(1.0) as usize;
     if steps + 1 > MAX_LINE_SAMPLES {
         return Err(LineError::BadSetting {
             what: "duration (s)",
@@ -297,6 +301,29 @@ mod tests {
         }
         let end = model.fk(&path.sample(profile.duration_s()).q);
         assert!((end.translation.vector - (origin.translation.vector + d)).norm() < 1e-9);
+    }
+
+    #[test]
+    fn a_duration_of_whole_periods_has_no_sliver_of_an_interval() {
+        let model = Model::puma560();
+        let q = JointVector::new(0.0, -0.7, 0.5, 0.0, 0.6, 0.0);
+        // 0.5 s ramp + 0.03 m at 20 mm/s: 2.0 s, 200 periods of 10 ms up to rounding.
+        let (path, profile) =
+            straight_line(&model, &q, &Vector3::new(0.0, 0.0, 0.03), 0.02, 0.5, 0.01).unwrap();
+        assert!((profile.duration_s() - 2.0).abs() < 1e-12);
+        let times: Vec<f64> = path.samples().map(|s| s.0).collect();
+        assert_eq!(times.len(), 201);
+        for w in times.windows(2) {
+            assert!(w[1] - w[0] > 0.005, "{w:?}");
+        }
+        // Finite all along, the last interval included.
+        for k in 0..=400 {
+            let sp = path.sample(1.99 + k as f64 * 0.01 / 400.0);
+            assert!(
+                sp.qdd.iter().all(|v| v.is_finite() && v.abs() < 10.0),
+                "{sp:?}"
+            );
+        }
     }
 
     #[test]

@@ -57,7 +57,8 @@ pub struct TickRecord {
     /// A force target is set (the motion is force-controlled).
     pub force_controlled: bool,
     /// The tool is in contact in a contact phase (a guarded move or a force-controlled phase:
-    /// the normal force at or above `puma_servo::contact::CONTACT_THRESHOLD_N`); a force-
-    /// controlled phase's losses of contact are its falls from 1 to 0.
+    /// the normal force, low-passed over `puma_servo::CONTACT_FILTER_S`, at or above
+    /// `puma_servo::CONTACT_THRESHOLD_N`); a force-controlled phase's losses of contact are
+    /// its falls from 1 to 0.
     pub in_contact: bool,
 }

@@ -126,6 +126,37 @@ impl<A: ArmIo + CycleClock, C: Controller> ServoLoop<A, C> {
                     self.start_contact_phase(Pressing::Target(target));
                 }
             },
+            Command::SetToolLoad {
+                mass_kg,
+                com_in_sensor_m,
+            } => {
+                if self.model.mounted_tool().is_none() {
+                    return self.port.reject(Rejection::NoToolMounted);
+                }
+                let com_ok = com_in_sensor_m
+                    .iter()
+                    .all(|c| c.is_finite() && c.abs() <= 1.0);
+                if !(mass_kg.is_finite() && (0.0..=20.0).contains(&mass_kg) && com_ok) {
+                    return self.port.reject(Rejection::InvalidToolLoad);
+                }
+                if in_fault {
+                    return self.port.reject(self.in_fault_rejection());
+                }
+                if self.state != ServoState::Holding
+                    || self.force_target.is_some()
+                    || self.wrench.taring()
+                {
+                    return self.port.reject(Rejection::Busy {
+                        state: self.state.name(),
+                    });
+                }
+                let com = nalgebra::Vector3::from(com_in_sensor_m);
+                // Both models carry the same tool: the loop's (controllers, sensor weight) and
+                // the supervisor's (collision observer). In place, no heap.
+                let changed = self.model.set_carried_load(mass_kg, com)
+                    && self.supervisor.set_carried_load(mass_kg, com);
+                debug_assert!(changed, "the supervisor's model mounts the loop's tool");
+            }
             Command::SetController(controller) => {
                 let old = self.actuation.switch(controller);
                 self.port.retire(Retired::Controller(old));
@@ -190,6 +221,7 @@ impl<A: ArmIo + CycleClock, C: Controller> ServoLoop<A, C> {
         self.state = ServoState::Moving;
         self.start_motion();
         self.guard = guard;
+        self.guard_ticks = 0;
         match (guard, self.force_target) {
             (Some(guard), _) => self.start_contact_phase(Pressing::Guard(guard)),
             // A motion under a force target has figures of its own (a slide's, after the

@@ -26,7 +26,9 @@ use crate::aftermath::{Aftermath, FaultRecord};
 use crate::clock::TickClock;
 use crate::command::{CalibrationOutcome, Command, CommandPort, Retired, ServoHandle};
 use crate::config::ServoConfig;
-use crate::contact::{ContactGuard, ContactPhaseKind, ContactStats, ContactTick, Pressing};
+use crate::contact::{
+    ContactGuard, ContactPhaseKind, ContactStats, ContactTick, Pressing, GUARD_TICKS,
+};
 use crate::figures::{MotionStats, MotionTick};
 use crate::log::{log_ring, LogDrain, LogProducer, LogSummary, TickRecord};
 use crate::measure::Measurement;
@@ -130,8 +132,9 @@ pub struct ServoLoop<A: ArmIo + CycleClock, C: Controller = AnyController> {
     wrench: WrenchMeasurement,
     /// The force target of the motions, while they are force-controlled.
     force_target: Option<ForceTarget>,
-    /// The guard of the guarded move under way.
+    /// The guard of the guarded move under way, and the ticks in a row at its threshold.
     guard: Option<ContactGuard>,
+    guard_ticks: u32,
     /// The current or last contact phase's figures, and how it presses while it is active.
     contact: ContactStats,
     pressing: Option<Pressing>,
@@ -203,6 +206,7 @@ impl<A: ArmIo + CycleClock, C: Controller> ServoLoop<A, C> {
             wrench: WrenchMeasurement::new(config.wrench_sensor.clone()),
             force_target: None,
             guard: None,
+            guard_ticks: 0,
             contact: ContactStats::default(),
             pressing: None,
             config,
@@ -524,7 +528,12 @@ impl<A: ArmIo + CycleClock, C: Controller> ServoLoop<A, C> {
             return;
         };
         let force_n = guard.force_along(&applied);
-        if force_n >= guard.threshold_n {
+        self.guard_ticks = if force_n >= guard.threshold_n {
+            self.guard_ticks + 1
+        } else {
+            0
+        };
+        if self.guard_ticks >= GUARD_TICKS {
             self.guard = None;
             self.retire_trajectory();
             self.setpoints.hold_at(self.measurement.q);

@@ -25,6 +25,8 @@ use crate::planning::{plan_knots, plan_limits, validate_path, PlanReport};
 use crate::requests::{MoveTarget, QueueMode, Task, TaskRequest};
 use crate::wire::{ArmState, CalibrationSummary, ControlRequest, JointPath, PathSpec, API_VERSION};
 
+mod contact;
+
 /// What a task returns.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TaskOutcome {
@@ -49,6 +51,14 @@ pub struct TaskOutcome {
     pub tare: Option<crate::wire::TareSummary>,
     /// The evaluation of the move to the path's start (`follow` with `approach`).
     pub approach: Option<Evaluation>,
+    /// The contact phase's figures (`guarded-move`: contact point and impact peak; `press`,
+    /// `slide`: force error, time in and out of contact, losses, position error in the motion
+    /// directions, peak torques).
+    #[serde(default)]
+    pub contact: Option<puma_servo::ContactStats>,
+    /// What `identify-tool` found.
+    #[serde(default)]
+    pub tool: Option<crate::identification::ToolIdentification>,
     /// Tasks cancelled (`cancel`, `stop`).
     pub cancelled: Option<Vec<u64>>,
     /// The servo state when the task ended.
@@ -68,6 +78,8 @@ impl TaskOutcome {
             calibration: None,
             tare: None,
             approach: None,
+            contact: None,
+            tool: None,
             cancelled: None,
             final_state: None,
         }
@@ -451,6 +463,11 @@ impl Worker {
                 built,
                 approach,
             } => self.follow(id, name, path, built, *approach),
+            Task::GuardedMove(g) => self.guarded_move(id, name, g),
+            Task::Press(p) => self.press(id, name, p),
+            Task::Slide(sl) => self.slide(id, name, sl),
+            Task::Retract(r) => self.retract(id, name, r),
+            Task::IdentifyTool(t) => self.identify_tool(id, name, t),
             Task::Cancel { .. } | Task::Stop => unreachable!("handled on arrival"),
         };
         let mut outcome = result.unwrap_or_else(|e| TaskOutcome::failed(id, name, e));
@@ -471,7 +488,7 @@ impl Worker {
             let state = self.link.state()?;
             if state.state != "holding" {
                 return Err(TaskError::rejected(format!(
-                    "the arm is {}: a tare needs it holding at rest",
+                    "the arm is {}: this task needs it holding at rest",
                     state.state
                 )));
             }
@@ -557,6 +574,7 @@ impl Worker {
         duration_s: Option<f64>,
         speed_fraction: f64,
     ) -> Result<TaskOutcome, TaskError> {
+        self.release_force()?;
         let (spec, duration) = self.joint_move_path(goal, duration_s, speed_fraction)?;
         validate_path(&self.model, &spec.to_path()?, &[0.0, duration])?;
         let evaluation = self.execute_path(spec, duration, &goal)?;
@@ -572,6 +590,7 @@ impl Worker {
         approach: bool,
     ) -> Result<TaskOutcome, TaskError> {
         // The path's limits were checked when it was submitted (`precheck`).
+        self.release_force()?;
         let start = path.sample(0.0).q;
         let goal = path.sample(path.duration_s()).q;
         let here = JointVector::from(self.link.state()?.q_des_rad);
@@ -633,11 +652,25 @@ impl Worker {
         duration: f64,
         goal: &JointVector,
     ) -> Result<Evaluation, TaskError> {
+        self.execute_request(ControlRequest::Follow { path: spec }, duration, Some(goal))
+            .map(|(evaluation, _)| evaluation)
+    }
+
+    /// Sends a motion request (`follow` or `follow-until-contact`) of `duration` s, watches it
+    /// to its end (stopping it on cancel), lets the arm settle, and evaluates it against `goal`
+    /// (`None`: where the loop holds the arm at the end, e.g. where a guarded move touched).
+    /// Also returns the state as the motion ended.
+    fn execute_request(
+        &mut self,
+        request: ControlRequest,
+        duration: f64,
+        goal: Option<&JointVector>,
+    ) -> Result<(Evaluation, ArmState), TaskError> {
         if let Some(why) = &self.cancel_current {
             return Err(TaskError::cancelled(why.clone()));
         }
         self.link.beat();
-        let ack = self.link.request(&ControlRequest::Follow { path: spec })?;
+        let ack = self.link.request(&request)?;
         let motion_id = ack.motion_id;
         let started = Instant::now();
         let limit = Duration::from_secs_f64(duration * 4.0 + 30.0);
@@ -668,13 +701,14 @@ impl Worker {
         // Settle, in arm time, then measure where the arm came to rest.
         let settle_started = Instant::now();
         let mut settled = ended.clone();
+        let ended_at_s = ended.t_s;
         // After a fault, until the loop has followed the arm to rest (its record closed), so the
         // evaluation carries the stopping times and distances.
         let watching = |s: &ArmState| {
             matches!(s.state.as_str(), "fault" | "emergency-stop" | "stopping")
                 && s.last_fault.is_some_and(|f| !f.closed())
         };
-        while (settled.t_s - ended.t_s < SETTLE_S || watching(&settled))
+        while (settled.t_s - ended_at_s < SETTLE_S || watching(&settled))
             && settle_started.elapsed() < Duration::from_secs(15)
             && !self.shutdown
         {
@@ -682,12 +716,18 @@ impl Worker {
             self.drain();
             settled = self.link.state()?;
         }
-        Ok(Evaluation::new(
-            &self.model,
-            &motion,
-            &settled,
-            goal,
-            self.cancel_current.as_deref(),
+        let goal = goal
+            .copied()
+            .unwrap_or(JointVector::from(settled.q_des_rad));
+        Ok((
+            Evaluation::new(
+                &self.model,
+                &motion,
+                &settled,
+                &goal,
+                self.cancel_current.as_deref(),
+            ),
+            ended,
         ))
     }
 }
