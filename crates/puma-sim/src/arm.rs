@@ -64,6 +64,10 @@ pub struct SimOptions {
     pub faults: Vec<FaultSpec>,
     /// Scale of every link mass and inertia of the "true" arm (model mismatch), 1 = nominal.
     pub inertia_scale: f64,
+    /// Scale of every joint friction of the "true" arm (model mismatch), 1 = nominal: viscous,
+    /// Coulomb (both directions) and static (breakaway) levels alike. Must be finite and
+    /// positive ([`SimulatedArm::with_params`] refuses others).
+    pub friction_scale: f64,
     /// A payload at the flange of the "true" arm, beyond any tool (model mismatch: the
     /// controllers' model does not know it).
     pub payload: Option<Payload>,
@@ -82,6 +86,7 @@ impl Default for SimOptions {
             initial_q: None,
             faults: Vec::new(),
             inertia_scale: 1.0,
+            friction_scale: 1.0,
             payload: None,
             tool: None,
             scene: Scene::table(),
@@ -95,6 +100,14 @@ pub enum SimBuildError {
     /// The plant's parameter set is not a valid PUMA-class arm.
     #[error("plant parameters: {0}")]
     Params(puma_model::ParamError),
+    /// A mismatch scale of [`SimOptions`] is not finite and positive.
+    #[error("{name} {value}: must be finite and positive")]
+    Scale {
+        /// The option's name (`inertia_scale`, `friction_scale`).
+        name: &'static str,
+        /// Its value.
+        value: f64,
+    },
     /// The I/O constants could not be rewritten for its joint convention.
     #[error("plant I/O constants: {0}")]
     Io(puma_hw::ConfigError),
@@ -172,6 +185,36 @@ fn combined_payload(a: &Payload, b: &Payload) -> Payload {
     }
 }
 
+/// The "true" arm's parameters: `params` with the mismatch of `options` applied (masses and
+/// inertias times `inertia_scale`, frictions times `friction_scale`).
+///
+/// Friction is scaled in the parameter set, at the motor shaft, rather than in the plant's
+/// per-joint constants: [`Plant::new`] takes every friction level from the model, so scaling
+/// the source scales viscous, Coulomb and static levels together (the joint-side levels are
+/// the motor-side ones times `G^2` or `|G|`, linear in them), the plant's model
+/// ([`Plant::model`]) then reports the friction the plant applies, the parameter checks
+/// (static at least Coulomb) hold for any positive scale, and the plant stays what its doc
+/// says: the physics of one model, however perturbed. The controllers' model is built
+/// elsewhere and never sees this.
+fn true_params(mut params: ArmParams, options: &SimOptions) -> ArmParams {
+    let (m, f) = (options.inertia_scale, options.friction_scale);
+    for j in params.joint.iter_mut() {
+        j.mass_kg *= m;
+        j.inertia_kg_m2.xx *= m;
+        j.inertia_kg_m2.yy *= m;
+        j.inertia_kg_m2.zz *= m;
+        j.inertia_kg_m2.xy *= m;
+        j.inertia_kg_m2.yz *= m;
+        j.inertia_kg_m2.xz *= m;
+        j.viscous_motor_nm_s_per_rad *= f;
+        j.coulomb_motor_nm.positive *= f;
+        j.coulomb_motor_nm.negative *= f;
+        j.static_friction_motor_nm.positive *= f;
+        j.static_friction_motor_nm.negative *= f;
+    }
+    params
+}
+
 impl SimulatedArm {
     /// The reference PUMA 560 (default parameter files) with `options`.
     pub fn new(options: SimOptions) -> Self {
@@ -188,8 +231,22 @@ impl SimulatedArm {
     /// set's convention) rewritten for that convention by [`IoConfig::in_convention`], and the
     /// reference plant constants. The encoders, index pulses and potentiometers then see the
     /// same motor angles for the same posture whatever set describes the plant.
+    ///
+    /// Mismatch scales of `options` that are not finite and positive are refused
+    /// ([`SimBuildError::Scale`]), as is a "true" set they would make invalid
+    /// ([`SimBuildError::Params`]), rather than left to [`SimulatedArm::with_parts`], which
+    /// panics on them.
     pub fn with_params(params: ArmParams, options: SimOptions) -> Result<Self, SimBuildError> {
         let model = Model::from_params(params.clone()).map_err(SimBuildError::Params)?;
+        for (name, scale) in [
+            ("inertia_scale", options.inertia_scale),
+            ("friction_scale", options.friction_scale),
+        ] {
+            if !(scale.is_finite() && scale > 0.0) {
+                return Err(SimBuildError::Scale { name, value: scale });
+            }
+        }
+        Model::from_params(true_params(params.clone(), &options)).map_err(SimBuildError::Params)?;
         let io = IoConfig::puma560()
             .in_convention(
                 &(*model.reference_signs()).into(),
@@ -213,22 +270,19 @@ impl SimulatedArm {
     /// A simulated arm from explicit parameter sets. A scene that cannot be placed in the
     /// set's base frame (see [`SimulatedArm::with_params`], which refuses it) leaves the world
     /// empty.
+    ///
+    /// # Panics
+    ///
+    /// If `options`' mismatch scales make the parameter set invalid (a scale that is not
+    /// finite and positive); [`SimulatedArm::with_params`] checks them and returns an error.
     pub fn with_parts(
-        mut params: ArmParams,
+        params: ArmParams,
         io: IoConfig,
         config: PlantConfig,
         options: SimOptions,
     ) -> Self {
-        for j in params.joint.iter_mut() {
-            j.mass_kg *= options.inertia_scale;
-            j.inertia_kg_m2.xx *= options.inertia_scale;
-            j.inertia_kg_m2.yy *= options.inertia_scale;
-            j.inertia_kg_m2.zz *= options.inertia_scale;
-            j.inertia_kg_m2.xy *= options.inertia_scale;
-            j.inertia_kg_m2.yz *= options.inertia_scale;
-            j.inertia_kg_m2.xz *= options.inertia_scale;
-        }
-        let mut model = Model::from_params(params).expect("simulated arm parameters are valid");
+        let mut model = Model::from_params(true_params(params, &options))
+            .expect("simulated arm parameters are valid");
         if let Some(tool) = &options.tool {
             model.mount_tool(tool);
         }

@@ -4,7 +4,7 @@
 //! later stage (servo loop, controllers, tasks, network) runs unchanged on it:
 //!
 //! * [`plant`]: rigid-body dynamics of the reference parameters (optionally perturbed: inertia
-//!   scale, payload) plus what the seed paper blames for its steady-state error: stiction
+//!   and friction scales, payload) plus what the seed paper blames for its steady-state error: stiction
 //!   (Karnopp stick/slip), Coulomb and viscous friction, gear backlash on the wrist, and the
 //!   motors' current servos (first-order lag, current and voltage limits, back-EMF); brakes and
 //!   hard stops. Fixed semi-implicit Euler sub-steps (10 kHz), deterministic;
