@@ -19,6 +19,7 @@ mod bench;
 mod calibrate_cmd;
 mod log_cmd;
 mod model_cmd;
+mod plant_args;
 mod poses_cmd;
 mod serve_cmd;
 mod servo_cmd;
@@ -116,10 +117,18 @@ enum Command {
         /// Scale every mass and inertia of the simulated arm (model mismatch), e.g. 1.1.
         #[arg(long, default_value_t = 1.0)]
         inertia_scale: f64,
-        /// A payload of this mass (kg) at the flange of the simulated arm, not in the
-        /// controllers' model (model mismatch), e.g. 1.
-        #[arg(long, default_value_t = 0.0)]
-        payload_kg: f64,
+        /// Scale every joint friction of the simulated arm (viscous, Coulomb and static alike),
+        /// not the controllers' model (model mismatch), e.g. 1.2; between 0.1 and 10.
+        #[arg(long, value_name = "S", default_value_t = 1.0,
+              value_parser = plant_args::parse_friction_scale)]
+        friction_scale: f64,
+        /// A payload at the flange of the simulated arm, not in the controllers' model (model
+        /// mismatch): its mass (0-10 kg) and optionally its centre of mass in the flange frame
+        /// (m, each coordinate within 0.5; default the flange's origin), e.g. 1 or 1@0,0,0.1.
+        // `--payload-kg KG`, its former name, still works (hidden): a point mass at the origin.
+        #[arg(long, value_name = "KG[@X,Y,Z]", alias = "payload-kg",
+              value_parser = plant_args::parse_payload)]
+        payload: Option<puma_model::Payload>,
         /// Controllers to run (comma-separated); default all, the paper's pd and ct first.
         #[arg(long, value_delimiter = ',')]
         controllers: Vec<String>,
@@ -306,7 +315,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             out,
             seed,
             inertia_scale,
-            payload_kg,
+            friction_scale,
+            payload,
             controllers,
             inject,
             no_figures,
@@ -315,16 +325,15 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             if !(inertia_scale.is_finite() && inertia_scale > 0.1 && inertia_scale < 10.0) {
                 bail!("--inertia-scale {inertia_scale}: must be between 0.1 and 10");
             }
-            if !(payload_kg.is_finite() && (0.0..=10.0).contains(&payload_kg)) {
-                bail!("--payload-kg {payload_kg}: must be between 0 and 10 kg");
-            }
             let options = experiment::ExperimentOptions {
                 rate_hz: rate,
                 knots,
                 out: out.unwrap_or_else(experiment::default_out),
                 seed,
                 inertia_scale,
-                payload_kg,
+                friction_scale,
+                // A massless payload is none.
+                payload: payload.filter(|p| p.mass_kg > 0.0),
                 plant: plant.clone(),
                 controllers: if controllers.is_empty() {
                     experiment::CONTROLLERS

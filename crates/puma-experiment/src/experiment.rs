@@ -24,7 +24,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context};
 use puma_control::ControllerSet;
 use puma_hw::CalibrationOptions;
-use puma_model::{ArmParams, JointVector, Model};
+use puma_model::{ArmParams, JointVector, Model, Payload};
 use puma_servo::{
     Command, LogFiles, MotionStats, MotionTick, SafetyLimits, ServoConfig, ServoLoop, ServoState,
 };
@@ -32,15 +32,15 @@ use puma_sim::{FaultSpec, SimOptions, SimulatedArm};
 use puma_traj::knots::KnotFile;
 use puma_traj::plan::PlanOptions;
 use puma_traj::{plan_path, JointMove, PlannedPath, Trajectory};
-use serde::Serialize;
+use serde::{Serialize, Serializer};
 
 use crate::plots::{Run, Series};
 use crate::setup as arm_setup;
 
 impl ExperimentOptions {
     /// The command's defaults (the paper's 200 Hz, Table 2, seed 1, the reference plant with
-    /// nominal masses, every built-in controller of [`CONTROLLERS`], figures, no progress
-    /// bar), writing into `out`.
+    /// nominal masses and friction and no payload, every built-in controller of
+    /// [`CONTROLLERS`], figures, no progress bar), writing into `out`.
     pub fn new(out: PathBuf) -> Self {
         Self {
             rate_hz: 200.0,
@@ -48,12 +48,27 @@ impl ExperimentOptions {
             out,
             seed: 1,
             inertia_scale: 1.0,
-            payload_kg: 0.0,
+            friction_scale: 1.0,
+            payload: None,
             plant: ArmParams::puma560(),
             controllers: CONTROLLERS.iter().map(|s| s.to_string()).collect(),
             faults: Vec::new(),
             figures: true,
             progress: false,
+        }
+    }
+
+    /// The simulated arm's options of every run, whatever the scenario: the seed, the injected
+    /// faults and the plant mismatch (inertia and friction scales, payload). They change the
+    /// simulated arm only; the controllers' model is the one given to [`run`].
+    pub fn sim_options(&self) -> SimOptions {
+        SimOptions {
+            seed: self.seed,
+            inertia_scale: self.inertia_scale,
+            friction_scale: self.friction_scale,
+            faults: self.faults.clone(),
+            payload: self.payload,
+            ..SimOptions::default()
         }
     }
 }
@@ -81,9 +96,13 @@ pub struct ExperimentOptions {
     pub seed: u64,
     /// Mass and inertia scale of the simulated arm (1.0 nominal).
     pub inertia_scale: f64,
-    /// Mass of a payload at the flange of the simulated arm (kg; 0: none), a point mass at the
-    /// flange frame's origin that the controllers' model does not know.
-    pub payload_kg: f64,
+    /// Scale of every joint friction of the simulated arm (1.0 nominal): viscous, Coulomb and
+    /// static levels alike ([`SimOptions::friction_scale`]).
+    pub friction_scale: f64,
+    /// A payload at the flange of the simulated arm, its centre of mass in the flange frame
+    /// (`None`: none), that the controllers' model does not know ([`SimOptions::payload`];
+    /// `puma experiment --payload KG[@X,Y,Z]` gives a point mass).
+    pub payload: Option<Payload>,
     /// The simulated arm's parameter set (`--plant-params`; the controllers' model is the
     /// `model` argument of [`run`]).
     pub plant: ArmParams,
@@ -164,11 +183,49 @@ pub struct Metrics {
     pub trajectory_s: f64,
     /// Mass and inertia scale of the simulated arm.
     pub inertia_scale: f64,
+    /// Friction scale of the simulated arm.
+    pub friction_scale: f64,
+    /// The payload at the simulated arm's flange: `{"mass_kg", "com_in_flange_m": [x, y, z],
+    /// "inertia_com_kg_m2": [[...], [...], [...]]}` (SI units, flange frame), `null` for none.
+    #[serde(serialize_with = "serialize_payload")]
+    pub payload: Option<Payload>,
     /// Per controller.
     pub controllers: BTreeMap<String, ControllerMetrics>,
 }
 
+/// A payload as `metrics.json` records it (the fields of [`Payload`], matrices by rows).
+fn serialize_payload<S: Serializer>(payload: &Option<Payload>, s: S) -> Result<S::Ok, S::Error> {
+    #[derive(Serialize)]
+    struct Record {
+        mass_kg: f64,
+        com_in_flange_m: [f64; 3],
+        inertia_com_kg_m2: [[f64; 3]; 3],
+    }
+    payload
+        .map(|p| Record {
+            mass_kg: p.mass_kg,
+            com_in_flange_m: p.com_in_flange_m.into(),
+            inertia_com_kg_m2: std::array::from_fn(|r| {
+                std::array::from_fn(|c| p.inertia_com_kg_m2[(r, c)])
+            }),
+        })
+        .serialize(s)
+}
+
 impl Metrics {
+    /// The metrics of an experiment with `options` and a trajectory of `trajectory_s`, before
+    /// any controller ran: the settings, the plant's mismatch among them.
+    fn for_run(options: &ExperimentOptions, trajectory_s: f64) -> Self {
+        Self {
+            rate_hz: options.rate_hz,
+            trajectory_s,
+            inertia_scale: options.inertia_scale,
+            friction_scale: options.friction_scale,
+            payload: options.payload,
+            controllers: BTreeMap::new(),
+        }
+    }
+
     /// The controllers whose run faulted.
     pub fn faulted(&self) -> Vec<&str> {
         self.controllers
@@ -244,20 +301,7 @@ fn run_controller<C: ControllerSet>(
     options: &ExperimentOptions,
 ) -> anyhow::Result<(Series, ControllerMetrics)> {
     let controller = C::by_name(name).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let arm = arm_setup::simulated_arm(
-        &options.plant,
-        SimOptions {
-            seed: options.seed,
-            inertia_scale: options.inertia_scale,
-            faults: options.faults.clone(),
-            payload: (options.payload_kg > 0.0).then(|| puma_model::Payload {
-                mass_kg: options.payload_kg,
-                com_in_flange_m: nalgebra::Vector3::zeros(),
-                inertia_com_kg_m2: nalgebra::Matrix3::zeros(),
-            }),
-            ..SimOptions::default()
-        },
-    )?;
+    let arm = arm_setup::simulated_arm(&options.plant, options.sim_options())?;
     let dir = options.out.join(name);
     let config = ServoConfig {
         rate_hz: options.rate_hz,
@@ -475,12 +519,7 @@ pub fn run<C: ControllerSet>(
         None
     };
     let mut runs = Vec::new();
-    let mut metrics = Metrics {
-        rate_hz: options.rate_hz,
-        trajectory_s: trajectory.duration_s(),
-        inertia_scale: options.inertia_scale,
-        controllers: BTreeMap::new(),
-    };
+    let mut metrics = Metrics::for_run(options, trajectory.duration_s());
     for name in &options.controllers {
         if let Some(b) = &bar {
             b.set_message(name.clone());
@@ -529,9 +568,19 @@ pub fn run<C: ControllerSet>(
 
 /// The metrics as a Markdown table (errors in mrad, torques in N m).
 pub fn markdown(m: &Metrics) -> String {
+    let payload = match &m.payload {
+        Some(p) => {
+            let c = p.com_in_flange_m;
+            format!(
+                "payload {} kg at ({}, {}, {}) m in the flange frame",
+                p.mass_kg, c.x, c.y, c.z
+            )
+        }
+        None => "no payload".to_string(),
+    };
     let mut s = format!(
-        "# Experiment metrics\n\nServo rate {} Hz; trajectory {:.1} s; simulated arm inertia scale {}.\nErrors in mrad (RMS over joints 1-3 in the last column), torques in N m.\n\n",
-        m.rate_hz, m.trajectory_s, m.inertia_scale
+        "# Experiment metrics\n\nServo rate {} Hz; trajectory {:.1} s; simulated arm inertia scale {}, friction scale {}, {payload}.\nErrors in mrad (RMS over joints 1-3 in the last column), torques in N m.\n\n",
+        m.rate_hz, m.trajectory_s, m.inertia_scale, m.friction_scale
     );
     s.push_str("| controller | metric | j1 | j2 | j3 | j4 | j5 | j6 | joints 1-3 |\n|---|---|---|---|---|---|---|---|---|\n");
     for (name, c) in &m.controllers {
@@ -741,4 +790,93 @@ pub fn peaks_table(p: &puma_traj::validate::Peaks, limits: &puma_traj::validate:
         }));
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{Matrix3, Vector3};
+
+    fn mismatched() -> ExperimentOptions {
+        ExperimentOptions {
+            inertia_scale: 1.1,
+            friction_scale: 1.3,
+            payload: Some(Payload {
+                mass_kg: 2.0,
+                com_in_flange_m: Vector3::new(0.01, -0.02, 0.1),
+                inertia_com_kg_m2: Matrix3::zeros(),
+            }),
+            ..ExperimentOptions::new(std::env::temp_dir().join("puma-experiment-unused"))
+        }
+    }
+
+    /// The plant mismatch of the options reaches the simulated arm of every run, and only it:
+    /// its friction is 1.3 times the reference sheet's and its gravity that of the reference
+    /// arm (masses 1.1 times) carrying the payload at its centre of mass.
+    #[test]
+    fn the_options_reach_the_simulated_arm() {
+        let options = mismatched();
+        let sim = options.sim_options();
+        assert_eq!(sim.friction_scale, 1.3);
+        assert_eq!(sim.inertia_scale, 1.1);
+        assert_eq!(sim.payload, options.payload);
+        assert_eq!(sim.seed, options.seed);
+        let arm = arm_setup::simulated_arm(&options.plant, sim).expect("valid options");
+        let plant = arm.plant().model();
+        let reference = Model::puma560();
+        assert!((plant.viscous_friction() - reference.viscous_friction() * 1.3).amax() < 1e-12);
+        let (cp, cn) = plant.coulomb_friction();
+        let (rp, rn) = reference.coulomb_friction();
+        assert!((cp - rp * 1.3).amax() < 1e-12 && (cn - rn * 1.3).amax() < 1e-12);
+        let (sp, sn) = plant.static_friction();
+        let (rp, rn) = reference.static_friction();
+        assert!((sp - rp * 1.3).amax() < 1e-12 && (sn - rn * 1.3).amax() < 1e-12);
+        let mut heavy = ArmParams::puma560();
+        for j in heavy.joint.iter_mut() {
+            j.mass_kg *= 1.1;
+            for v in [
+                &mut j.inertia_kg_m2.xx,
+                &mut j.inertia_kg_m2.yy,
+                &mut j.inertia_kg_m2.zz,
+                &mut j.inertia_kg_m2.xy,
+                &mut j.inertia_kg_m2.yz,
+                &mut j.inertia_kg_m2.xz,
+            ] {
+                *v *= 1.1;
+            }
+        }
+        let mut expected = Model::from_params(heavy).expect("valid");
+        expected.set_payload(options.payload);
+        let q = puma_model::poses::nominal();
+        assert!((plant.gravity(&q) - expected.gravity(&q)).amax() < 1e-9);
+        // The nominal options leave the plant nominal.
+        let nominal = ExperimentOptions::new(options.out.clone()).sim_options();
+        assert_eq!((nominal.friction_scale, nominal.payload), (1.0, None));
+    }
+
+    /// `metrics.json` and `metrics.md` record the plant's mismatch next to the inertia scale.
+    #[test]
+    fn the_metrics_record_the_plant() {
+        let metrics = Metrics::for_run(&mismatched(), 11.0);
+        let json: serde_json::Value =
+            serde_json::from_str(&serde_json::to_string(&metrics).unwrap()).unwrap();
+        assert_eq!(json["inertia_scale"], 1.1);
+        assert_eq!(json["friction_scale"], 1.3);
+        assert_eq!(json["payload"]["mass_kg"], 2.0);
+        assert_eq!(
+            json["payload"]["com_in_flange_m"],
+            serde_json::json!([0.01, -0.02, 0.1])
+        );
+        assert_eq!(json["payload"]["inertia_com_kg_m2"][2][2], 0.0);
+        let md = markdown(&metrics);
+        assert!(
+            md.contains("friction scale 1.3, payload 2 kg at (0.01, -0.02, 0.1) m"),
+            "{md}"
+        );
+        let nominal = Metrics::for_run(&ExperimentOptions::new(PathBuf::from("out")), 11.0);
+        let json = serde_json::to_value(&nominal).unwrap();
+        assert_eq!(json["friction_scale"], 1.0);
+        assert!(json["payload"].is_null());
+        assert!(markdown(&nominal).contains("friction scale 1, no payload"));
+    }
 }

@@ -51,7 +51,11 @@ fn no_collision_is_found_in_any_experiment_run() {
                 scope.spawn(move || {
                     let options = ExperimentOptions {
                         inertia_scale,
-                        payload_kg,
+                        payload: (payload_kg > 0.0).then(|| puma_model::Payload {
+                            mass_kg: payload_kg,
+                            com_in_flange_m: nalgebra::Vector3::zeros(),
+                            inertia_com_kg_m2: nalgebra::Matrix3::zeros(),
+                        }),
                         figures: false,
                         ..ExperimentOptions::new(out)
                     };
