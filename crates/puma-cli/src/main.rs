@@ -62,6 +62,15 @@ struct Cli {
     command: Command,
 }
 
+/// The scenarios of `puma experiment`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Scenario {
+    /// The seed paper's Table 2 with every controller.
+    Paper,
+    /// Force control on the pad and the hard table.
+    Force,
+}
+
 #[derive(Subcommand, Debug)]
 enum Command {
     /// Answer model queries: JSON lines on stdin, one JSON line per input line on stdout.
@@ -102,6 +111,11 @@ enum Command {
     /// The seed paper's experiment on the simulated arm: Table 2 with every controller, figures
     /// in the paper's format, logs, and metrics (metrics.json, metrics.md).
     Experiment {
+        /// `paper` (default): Table 2 with every controller; `force`: force control with the
+        /// probe on the wrist sensor, impedance and hybrid control on the rubber pad and the
+        /// hard table (guarded approach, press, slide, hold, retract), at 1 kHz.
+        #[arg(long, value_enum, default_value = "paper")]
+        scenario: Scenario,
         /// Knot file (TOML or JSON); default the paper's Table 2.
         #[arg(long, value_name = "FILE")]
         knots: Option<PathBuf>,
@@ -310,6 +324,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             }
         }
         Command::Experiment {
+            scenario,
             knots,
             rate,
             out,
@@ -348,6 +363,31 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 progress: !json && io::stderr().is_terminal(),
             };
             let started = std::time::Instant::now();
+            if scenario == Scenario::Force {
+                let (metrics, files) = puma_experiment::force::run(&model, &options)?;
+                if json {
+                    println!("{}", serde_json::to_string(&metrics)?);
+                } else {
+                    print!("{}", puma_experiment::force::markdown(&metrics));
+                    println!(
+                        "\n{} files in {} ({:.1} s)",
+                        files.len(),
+                        options.out.display(),
+                        started.elapsed().as_secs_f64()
+                    );
+                }
+                let failed = metrics.failed();
+                if !failed.is_empty() {
+                    eprintln!(
+                        "puma experiment: {} of {} force runs did not finish holding: {}",
+                        failed.len(),
+                        metrics.runs.len(),
+                        failed.join(", ")
+                    );
+                    return Ok(ExitCode::from(1));
+                }
+                return Ok(ExitCode::SUCCESS);
+            }
             let (metrics, files) =
                 experiment::run::<puma_control::AnyController>(&model, &options)?;
             if json {

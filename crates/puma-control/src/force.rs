@@ -81,11 +81,19 @@ pub struct ForceGains {
 }
 
 impl ForceGains {
-    /// The sanity simulation's gains (`FORCE_TARGETS.md`: Kp 1, Ki 30 s^-1, damping 600 N s/m),
-    /// the integral bounded at 30 N (three times the experiment's set-point).
+    /// The sanity simulation's integral gain and damping (`FORCE_TARGETS.md`: Ki 30 s^-1,
+    /// damping 600 N s/m) with a proportional gain of 4 rather than its 1, the integral bounded
+    /// at 30 N (three times the experiment's set-point). On this project's plant the slide's
+    /// force error is set by the joints breaking away from stiction as it starts (a spike of
+    /// 7-8 N at Kp 1): `puma experiment --scenario force` measured RMS / largest error on the pad
+    /// and on the hard table of 1.19 / 7.8 and 1.33 / 5.8 N at Kp 1, 1.03 / 6.1 and 0.96 / 5.0 at
+    /// Kp 2, 0.94 / 4.4 and 1.13 / 8.5 at Kp 3, 0.88 / 4.0 and 1.03 / 7.2 at Kp 4. With the
+    /// arm's effective mass at the tip (about 6 kg) on the hard table (2e5 N/m) the loop's
+    /// contact mode is then near 65 Hz, well inside the 1 kHz loop. A 10 N integral bound did
+    /// worse (1.51 / 8.0, 1.45 / 10.2 at Kp 1).
     pub fn reference() -> Self {
         Self {
-            kp: 1.0,
+            kp: 4.0,
             ki: 30.0,
             damping: 600.0,
             integral_limit: 30.0,
@@ -409,10 +417,10 @@ mod tests {
         let mut c = HybridForcePosition::new(MotionLaw::Stiffness);
         let j = model.jacobian(&q);
         let g = model.gravity(&q);
-        // First tick: -10 + 1 * (-10 - -6) + 30 * (-4 * 0.001) = -14.12 N along z.
+        // First tick: -10 + 4 * (-10 - -6) + 30 * (-4 * 0.001) = -26.12 N along z.
         let tau = c.compute(&model, &input_at(q, contact), &limit);
         let w = j.transpose().lu().solve(&(tau - g)).unwrap();
-        assert!((w[2] - (-14.12)).abs() < 1e-9, "{w}");
+        assert!((w[2] - (-26.12)).abs() < 1e-9, "{w}");
         assert!(w.fixed_rows::<2>(0).norm() < 1e-9 && w.fixed_rows::<3>(3).norm() < 1e-9);
         // The integral winds up to its bound and no further.
         for _ in 0..100_000 {

@@ -194,7 +194,10 @@ pub struct Metrics {
 }
 
 /// A payload as `metrics.json` records it (the fields of [`Payload`], matrices by rows).
-fn serialize_payload<S: Serializer>(payload: &Option<Payload>, s: S) -> Result<S::Ok, S::Error> {
+pub(crate) fn serialize_payload<S: Serializer>(
+    payload: &Option<Payload>,
+    s: S,
+) -> Result<S::Ok, S::Error> {
     #[derive(Serialize)]
     struct Record {
         mass_kg: f64,
@@ -316,6 +319,7 @@ fn run_controller<C: ControllerSet>(
         config,
     )
     .with_context(|| format!("controller {name}: starting the servo loop"))?;
+    declare_friction_mismatch(&mut servo, options.friction_scale);
     let duration = trajectory.duration_s();
     let ticks = ((duration + 3.0) * options.rate_hz).round() as usize;
     let mut series = Series {
@@ -548,9 +552,10 @@ pub fn run<C: ControllerSet>(
         b.finish_and_clear();
     }
     let mut files = Vec::new();
-    let json_path = options.out.join("metrics.json");
-    std::fs::write(&json_path, serde_json::to_string_pretty(&metrics)?)?;
-    files.push(json_path);
+    files.push(write_metrics_json(
+        &options.out,
+        &serde_json::to_value(&metrics)?,
+    )?);
     let md_path = options.out.join("metrics.md");
     std::fs::write(&md_path, markdown(&metrics))?;
     files.push(md_path);
@@ -630,6 +635,50 @@ pub fn markdown(m: &Metrics) -> String {
             .join(", ")
     ));
     s
+}
+
+/// Tells the supervisor how far the plant's friction is from the model's when the experiment
+/// scales it (`--friction-scale S`: `|S - 1|`), as a lab configures it with what its friction
+/// identification is worth ([`SafetyLimits::collision_friction_uncertainty`]); the controllers'
+/// model is not touched.
+pub fn declare_friction_mismatch<
+    A: puma_hw::ArmIo + puma_hw::CycleClock,
+    C: puma_control::Controller,
+>(
+    servo: &mut ServoLoop<A, C>,
+    friction_scale: f64,
+) {
+    let mut limits = *servo.limits();
+    limits.collision_friction_uncertainty = (friction_scale - 1.0).abs();
+    servo.set_limits(limits);
+}
+
+/// Writes `metrics` as `metrics.json` in `out`, keeping what another scenario left under
+/// `scenarios` there (`puma experiment --scenario force` writes `scenarios.force`).
+pub fn write_metrics_json(out: &Path, metrics: &serde_json::Value) -> anyhow::Result<PathBuf> {
+    let path = out.join("metrics.json");
+    let mut value = metrics.clone();
+    if let (Ok(text), Some(object)) = (std::fs::read_to_string(&path), value.as_object_mut()) {
+        if let Ok(serde_json::Value::Object(old)) = serde_json::from_str(&text) {
+            if let Some(old_scenarios) = old.get("scenarios").and_then(|s| s.as_object()) {
+                let scenarios = object
+                    .entry("scenarios")
+                    .or_insert_with(|| serde_json::Value::Object(Default::default()));
+                if let Some(new) = scenarios.as_object_mut() {
+                    for (k, v) in old_scenarios {
+                        new.entry(k.clone()).or_insert_with(|| v.clone());
+                    }
+                }
+            }
+            // The other scenario's own top-level figures stay too.
+            for (k, v) in old {
+                object.entry(k).or_insert(v);
+            }
+        }
+    }
+    std::fs::create_dir_all(out)?;
+    std::fs::write(&path, serde_json::to_string_pretty(&value)?)?;
+    Ok(path)
 }
 
 /// Where the output goes unless `--out` says otherwise.

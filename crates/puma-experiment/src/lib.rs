@@ -23,6 +23,9 @@
 //! ```
 //!
 //! * [`experiment`]: the runner, its options and its metrics (`metrics.json`);
+//! * [`force`]: the force scenario (`--scenario force`): tare, tool identification, guarded
+//!   approach, press, slide and retract on the pad and the hard table, with impedance and
+//!   hybrid control, through the task layer;
 //! * [`plots`]: the figures (PNG and SVG, a bundled font, no system library);
 //! * [`setup`]: the parameter sets by name or file, the loop's I/O constants in a model's
 //!   joint convention, and the simulated arm a parameter set describes;
@@ -32,6 +35,7 @@
 #![deny(missing_docs)]
 
 pub mod experiment;
+pub mod force;
 pub mod plots;
 pub mod rig;
 pub mod setup;

@@ -151,6 +151,136 @@ fn register_bundled_font() -> anyhow::Result<()> {
     Ok(())
 }
 
+/// One run of the force scenario, sampled every servo tick from the approach's start; NaN
+/// where a quantity does not apply (the set-point outside force control, the tangential
+/// error outside the slide).
+#[derive(Debug, Clone, Default)]
+pub struct ForceSeries {
+    /// `"<controller>, <surface>"`, e.g. `"hybrid, pad"`.
+    pub label: String,
+    /// Time from the approach's start (s).
+    pub t_s: Vec<f64>,
+    /// Normal force the tool applies on the surface (N).
+    pub normal_n: Vec<f64>,
+    /// The force set-point while force-controlled (N).
+    pub set_point_n: Vec<f64>,
+    /// The tool point's error in the motion directions during the slide (mm).
+    pub tangential_error_mm: Vec<f64>,
+    /// Commanded joint torques (N m).
+    pub tau: Vec<[f64; 6]>,
+}
+
+/// Writes the force scenario's figures as PNG and SVG into `dir`: `force_normal` (normal force
+/// against time, one panel per surface, the set-point dashed), `force_tangential_error` (the
+/// tool point's error in the motion directions during the slide) and `force_torque_X` (joint
+/// torques of run X). Runs are grouped into panels by the surface named after the comma in
+/// their label.
+pub fn write_force_figures(
+    dir: &Path,
+    runs: &[ForceSeries],
+    set_point_n: f64,
+) -> anyhow::Result<Vec<PathBuf>> {
+    register_bundled_font()?;
+    write_all(dir, &build_force_figures(runs, set_point_n))
+}
+
+fn build_force_figures(runs: &[ForceSeries], set_point_n: f64) -> Vec<Figure> {
+    if runs.is_empty() {
+        return Vec::new();
+    }
+    let surface_of = |r: &ForceSeries| r.label.split(", ").nth(1).unwrap_or("").to_string();
+    let mut surfaces: Vec<String> = Vec::new();
+    for r in runs {
+        let s = surface_of(r);
+        if !surfaces.contains(&s) {
+            surfaces.push(s);
+        }
+    }
+    let end = runs
+        .iter()
+        .filter_map(|r| r.t_s.last().copied())
+        .fold(0.0f64, f64::max)
+        .max(1e-3);
+    let panels =
+        |y_desc: &str, value: &dyn Fn(&ForceSeries, usize) -> f64, with_set_point: bool| {
+            surfaces
+                .iter()
+                .map(|surface| {
+                    let mut lines: Vec<Line> = runs
+                        .iter()
+                        .enumerate()
+                        .filter(|(_, r)| surface_of(r) == *surface)
+                        .map(|(k, r)| Line {
+                            label: r.label.clone(),
+                            color: RUN_COLORS[k % RUN_COLORS.len()],
+                            dash: LineStyle::Solid,
+                            points: decimate((0..r.t_s.len()).map(|i| (r.t_s[i], value(r, i)))),
+                        })
+                        .collect();
+                    if with_set_point {
+                        if let Some(r) = runs.iter().find(|r| surface_of(r) == *surface) {
+                            lines.push(Line {
+                                label: format!("set-point {set_point_n} N"),
+                                color: KNOT_COLOR,
+                                dash: LineStyle::Dashed,
+                                points: decimate(
+                                    (0..r.t_s.len()).map(|i| (r.t_s[i], r.set_point_n[i])),
+                                ),
+                            });
+                        }
+                    }
+                    Panel {
+                        caption: surface.clone(),
+                        y_desc: y_desc.into(),
+                        log_y: false,
+                        lines,
+                    }
+                })
+                .collect::<Vec<_>>()
+        };
+    let mut figures = vec![
+        Figure {
+            stem: "force_normal".into(),
+            title: "Normal force: guarded approach, press, slide, hold, retract".into(),
+            x_range: (0.0, end),
+            knots: Vec::new(),
+            panels: panels("normal force (N)", &|r, i| r.normal_n[i], true),
+        },
+        Figure {
+            stem: "force_tangential_error".into(),
+            title: "Tool point error in the motion directions during the slide".into(),
+            x_range: (0.0, end),
+            knots: Vec::new(),
+            panels: panels("error (mm)", &|r, i| r.tangential_error_mm[i], false),
+        },
+    ];
+    for r in runs {
+        figures.push(Figure {
+            stem: format!("force_torque_{}", sanitize(&r.label.replace(", ", "_"))),
+            title: format!("Joint torques, {}", r.label),
+            x_range: (0.0, end),
+            knots: Vec::new(),
+            panels: [0usize, 3]
+                .iter()
+                .map(|&j0| Panel {
+                    caption: format!("joints {}-{}", j0 + 1, j0 + 3),
+                    y_desc: "torque (N m)".into(),
+                    log_y: false,
+                    lines: (j0..j0 + 3)
+                        .map(|j| Line {
+                            label: format!("joint {}", j + 1),
+                            color: JOINT_COLORS[j % 3],
+                            dash: LineStyle::of_joint(j),
+                            points: decimate((0..r.t_s.len()).map(|i| (r.t_s[i], r.tau[i][j]))),
+                        })
+                        .collect(),
+                })
+                .collect(),
+        });
+    }
+    figures
+}
+
 // ---------------------------------------------------------------------------------------------
 // Figure descriptions (data only, decimated), rendered to both backends.
 

@@ -619,6 +619,17 @@ pub struct SafetyLimits {
     /// Factor on the state-dependent bounds of the collision threshold (friction near rest,
     /// the velocity estimate's error).
     pub collision_margin: f64,
+    /// How far the arm's friction may be from the model's, as a fraction of the model's
+    /// (default 0: the model's friction is the arm's): the supervisor adds this share of the
+    /// model's friction at the measured speed to the collision threshold (near rest it widens
+    /// the breakaway range's half by this share of itself and adds this share of its middle).
+    /// Set it to what the friction identification is worth: with 0.2, a plant with 20 % more
+    /// friction than its model (`puma experiment --friction-scale 1.2`, which sets it so) runs
+    /// without a false collision, where with 0 joint 1 "collides" during calibration (friction
+    /// is most of its torque). It costs sensitivity in proportion: at 0.2 the smallest
+    /// collision found on joint 1 at speed goes from 16 % to 28 % of its torque range, and near
+    /// rest joints 1 and 5 no longer tell a slow obstacle from stiction (`collision.rs`).
+    pub collision_friction_uncertainty: f64,
     /// How long the loop may run late (consecutive missed deadlines, skipped ones included)
     /// before the watchdog trips (s). libfranka stops after 20 lost packets at 1 kHz.
     pub watchdog_s: f64,
@@ -669,6 +680,7 @@ impl SafetyLimits {
             collision_coriolis_error_nm: [1.06, 0.63, 0.38, 0.001, 0.001, 0.001],
             collision_observer_gain: 50.0,
             collision_margin: 1.25,
+            collision_friction_uncertainty: 0.0,
             watchdog_s: 0.02,
             stop_deceleration_fraction: 0.5,
             stop_timeout_margin_s: 1.0,

@@ -557,7 +557,10 @@ impl Supervisor {
 ///   `u_k = (1 - K dt) u_(k-1) + K dt b_k`. `b_k` is the sum of: half the static friction
 ///   range (the observer models friction near rest as the middle of the range) while the
 ///   measured speed is below the velocity error `ev_i`, or the viscous term of that error
-///   `B ev_i` above it; the inertia error at the acceleration limits
+///   `B ev_i` above it; the friction mismatch
+///   ([`SafetyLimits::collision_friction_uncertainty`] `u`, 0 by default) of the model's friction at
+///   the measured speed, or near rest the half range widened by `u` of itself and its middle
+///   moved by `u` of itself (friction scaled by `1 +- u`); the inertia error at the acceleration limits
 ///   ([`SafetyLimits::collision_inertia_error_nm`]) times the setpoint's largest acceleration
 ///   as a fraction of its limit (a bound: `sum_j |dM_ij| |qdd_j| <= s sum_j |dM_ij| a_j` when
 ///   every `|qdd_j| <= s a_j`); the Coriolis error at 1 rad/s
@@ -581,6 +584,7 @@ struct CollisionCheck {
     /// Half the static friction range, the most the true friction can differ from
     /// `rest_friction_nm` there (N m).
     rest_uncertainty_nm: [f64; N_JOINTS],
+
     /// One encoder count at the joint (rad).
     quantum_rad: [f64; N_JOINTS],
     /// The loop's velocity filter: fraction of the raw difference taken per tick at the nominal
@@ -655,13 +659,20 @@ impl CollisionCheck {
         let mut bound = [0.0; N_JOINTS];
         for i in 0..N_JOINTS {
             let viscous_error = self.viscous_nm_s_per_rad[i] * velocity_error[i];
+            // The arm's friction may differ from the model's by a share of it (identification,
+            // temperature, wear).
+            let mismatch = l.collision_friction_uncertainty;
             if o.qd[i].abs() <= velocity_error[i] {
                 // The joint may be stuck anywhere between its breakaway levels, or sliding
                 // either way: the middle of the range is off by at most half of it.
                 friction[i] = self.viscous_nm_s_per_rad[i] * o.qd[i] + self.rest_friction_nm[i];
-                bound[i] = self.rest_uncertainty_nm[i] + viscous_error;
+                // Friction scaled by (1 +- u) moves the range's middle by u times it and widens
+                // the half range by u times it.
+                bound[i] = self.rest_uncertainty_nm[i] * (1.0 + mismatch)
+                    + mismatch * self.rest_friction_nm[i].abs()
+                    + viscous_error;
             } else {
-                bound[i] = viscous_error;
+                bound[i] = viscous_error + mismatch * friction[i].abs();
             }
             bound[i] += l.collision_inertia_error_nm[i] * acceleration_fraction.min(1.0)
                 + l.collision_coriolis_error_nm[i] * speed_rad_s * speed_rad_s;

@@ -312,3 +312,54 @@ fn sensitivity_per_joint_at_speed_and_near_rest() {
         }
     }
 }
+
+/// A plant whose friction is 20 % off its model (either way) runs the power-on calibration,
+/// the servo tests' motion and a hold without a collision once the supervisor is told the
+/// friction is that uncertain (`SafetyLimits::collision_friction_uncertainty` 0.2).
+#[test]
+fn friction_off_by_a_fifth_is_no_collision() {
+    for scale in [0.8, 1.2] {
+        for controller in ["pd", "ct-full"] {
+            let arm = SimulatedArm::new(SimOptions {
+                seed: 4,
+                friction_scale: scale,
+                initial_q: Some(JointVector::new(0.1, 1.2, -1.9, 0.2, 0.5, 0.1)),
+                ..SimOptions::default()
+            });
+            let chosen = AnyController::by_name(controller).unwrap();
+            let mut servo = ServoLoop::new(
+                arm,
+                Model::puma560(),
+                &IoConfig::puma560(),
+                chosen,
+                ServoConfig::default(),
+            )
+            .unwrap();
+            let mut limits = *servo.limits();
+            limits.collision_friction_uncertainty = 0.2;
+            servo.set_limits(limits);
+            let mut handle = servo.take_handle().unwrap();
+            let calibrated = servo.calibrate(CalibrationOptions::default());
+            assert!(
+                calibrated.is_ok(),
+                "{controller} x{scale}: {calibrated:?} {:?}",
+                servo.last_fault()
+            );
+            let start = JointVector::from(servo.status().q_des);
+            assert!(handle
+                .send(Command::Move(Box::new(JointMove::with_duration(
+                    start,
+                    start + MOTION,
+                    MOTION_S
+                ))))
+                .is_ok());
+            servo.run_for(MOTION_S + 1.0);
+            assert_eq!(
+                servo.state(),
+                ServoState::Holding,
+                "{controller} x{scale}: {:?}",
+                servo.last_fault()
+            );
+        }
+    }
+}
