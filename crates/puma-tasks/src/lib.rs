@@ -2,14 +2,18 @@
 //!
 //! The building blocks the seed paper's future work names ("move, plan trajectory, follow
 //! trajectory ... returning performance evaluations"), on top of the servo loop:
-//! `calibrate`, `home`, `move`, `plan`, `follow`, `hold`, `stop`, `controller`, and `cancel`.
+//! `calibrate`, `home`, `move`, `plan`, `follow`, `hold`, `stop`, `controller`, `cancel`, and
+//! with a wrist force/torque sensor `tare`, `guarded-move`, `press`, `slide`, `retract` and
+//! `identify-tool`.
 //!
 //! * [`requests`]: the tasks as JSON requests, parsed with a precise error for each bad input;
 //! * [`planning`]: knots to a validated path with predicted peaks and limit margins;
 //! * [`executor`]: one thread running tasks in order from a queue, cancelling and pre-empting
 //!   them with a controlled stop, keeping the control node's heartbeat while it commands;
 //! * [`evaluation`]: what every motion task returns (tracking errors, final errors in joint
-//!   and Cartesian space, torques, energy, margins, loop timing);
+//!   and Cartesian space, torques, energy, margins, loop timing); contact tasks add the loop's
+//!   contact figures (`puma_servo::ContactStats`);
+//! * [`identification`]: a wrist sensor's carried load and bias from readings at rest;
 //! * [`sequence`]: a lab's own composite task, made of the primitives and returning one
 //!   evaluation of the whole;
 //! * [`link`]: the [`link::ArmLink`] to the control node, in this process ([`link::LocalArm`])

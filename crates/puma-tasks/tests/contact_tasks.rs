@@ -85,8 +85,7 @@ fn logged_force_figures(
     let contact = log.column("in_contact").unwrap();
     let (mut n, mut sum_sq, mut max_err, mut in_contact) = (0u64, 0.0, 0.0f64, 0u64);
     for row in &log.rows {
-        // The MCAP keeps the time in f32 (4 us at 40 s): half a tick either side picks the
-        // ticks themselves.
+        // Half a tick either side picks the phase's ticks whatever the rounding of their times.
         let time = row[t].as_f64().unwrap();
         if time < from_s - 4e-4 || time > to_s + 4e-4 {
             continue;

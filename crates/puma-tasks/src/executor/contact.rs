@@ -201,7 +201,9 @@ impl Worker {
             wrench.applied_base[1],
             wrench.applied_base[2],
         );
-        if applied.dot(&along) < CONTACT_THRESHOLD_N {
+        // A press after a press or a slide continues one (the hold after a slide): the force
+        // loop, not this check, finds the surface again if a bounce left it.
+        if !s.force_controlled && applied.dot(&along) < CONTACT_THRESHOLD_N {
             return Err(TaskError::rejected(format!(
                 "the tool is not in contact ({:.2} N along the direction, at least \
                  {CONTACT_THRESHOLD_N} N): run guarded-move first",
