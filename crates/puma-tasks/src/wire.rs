@@ -153,20 +153,22 @@ impl PathSpec {
                     .map(|s| *t.segment_coefficients(s).expect("in range"))
                     .collect(),
             },
-            PlannedPath::Line(t) => {
-                let h = HermitePath::from(t);
-                let (mut t_s, mut q_rad, mut qd_rad_s) = (Vec::new(), Vec::new(), Vec::new());
-                for (t, q, qd) in h.samples() {
-                    t_s.push(t);
-                    q_rad.push(q.into());
-                    qd_rad_s.push(qd.into());
-                }
-                PathSpec::Hermite {
-                    t_s,
-                    q_rad,
-                    qd_rad_s,
-                }
-            }
+            PlannedPath::Line(t) => Self::from_hermite(&HermitePath::from(t)),
+        }
+    }
+
+    /// The wire form of a sampled joint path (a straight line's).
+    pub fn from_hermite(path: &HermitePath) -> Self {
+        let (mut t_s, mut q_rad, mut qd_rad_s) = (Vec::new(), Vec::new(), Vec::new());
+        for (t, q, qd) in path.samples() {
+            t_s.push(t);
+            q_rad.push(q.into());
+            qd_rad_s.push(qd.into());
+        }
+        PathSpec::Hermite {
+            t_s,
+            q_rad,
+            qd_rad_s,
         }
     }
 }

@@ -11,7 +11,6 @@ use nalgebra::{Rotation3, UnitQuaternion, Vector3};
 use puma_control::ForceTarget;
 use puma_model::{JointVector, Wrench};
 use puma_servo::{ContactGuard, CONTACT_THRESHOLD_N};
-use puma_traj::cartesian::HermitePath;
 use puma_traj::line::straight_line;
 use puma_traj::Trajectory;
 
@@ -31,21 +30,6 @@ const LINE_RAMP_S: f64 = 0.5;
 /// Sample period of the straight lines (s): between samples the Hermite stays within a few
 /// micrometres of the line.
 const LINE_SAMPLE_S: f64 = 0.01;
-
-/// The wire form of a sampled joint path.
-fn hermite_spec(path: &HermitePath) -> PathSpec {
-    let (mut t_s, mut q_rad, mut qd_rad_s) = (Vec::new(), Vec::new(), Vec::new());
-    for (t, q, qd) in path.samples() {
-        t_s.push(t);
-        q_rad.push(q.into());
-        qd_rad_s.push(qd.into());
-    }
-    PathSpec::Hermite {
-        t_s,
-        q_rad,
-        qd_rad_s,
-    }
-}
 
 /// The force target pressing with `force_n` along `direction` (unit, base axes): the task
 /// frame's z axis points against the push (out of the surface), force-controlled; the other
@@ -137,7 +121,7 @@ impl Worker {
         .map_err(|e| TaskError::infeasible(e.to_string()))?;
         let duration = profile.duration_s();
         let goal = path.sample(duration).q;
-        let spec = hermite_spec(&path);
+        let spec = PathSpec::from_hermite(&path);
         validate_path(&self.model, &spec.to_path()?, &[0.0, duration])?;
         Ok((spec, duration, goal))
     }
