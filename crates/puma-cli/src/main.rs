@@ -264,6 +264,10 @@ enum NodeCommand {
         /// Also answer task/plan (when no planning node runs).
         #[arg(long)]
         serve_plan: bool,
+        /// The tool on the control node's arm (`probe` or a tool file), as its `--tool`: the
+        /// contact tasks plan at its tool centre point and `identify-tool` needs its sensor.
+        #[arg(long, value_name = "NAME|FILE")]
+        tool: Option<String>,
     },
 }
 
@@ -470,9 +474,11 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 serve_cmd::control_node(&model, &plant, &net, &control)?
             }
             NodeCommand::Planner { net } => serve_cmd::planner_node(&model, &net)?,
-            NodeCommand::Task { net, serve_plan } => {
-                serve_cmd::task_node(&model, &net, serve_plan)?
-            }
+            NodeCommand::Task {
+                net,
+                serve_plan,
+                tool,
+            } => serve_cmd::task_node(&model, &net, serve_plan, tool.as_deref())?,
         },
         Command::Bench { json, quick } => {
             let effort = if quick {

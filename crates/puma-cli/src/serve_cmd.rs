@@ -123,6 +123,25 @@ fn net_options(net: &NetArgs, default_listen: bool) -> NetOptions {
     }
 }
 
+/// The tool `--tool` names (a built-in name or a file), if any.
+fn load_tool(name_or_file: Option<&str>) -> anyhow::Result<Option<puma_model::Tool>> {
+    name_or_file
+        .map(puma_model::Tool::load)
+        .transpose()
+        .map_err(|e| anyhow::anyhow!("--tool: {e}"))
+}
+
+/// `model` with `tool` mounted: what the control node's loop, the planner and the task
+/// executor all use, so lines are planned at the tool centre point and `identify-tool` knows
+/// the sensor's frame.
+fn with_tool(model: &Model, tool: Option<&puma_model::Tool>) -> Model {
+    let mut model = model.clone();
+    if let Some(tool) = tool {
+        model.mount_tool(tool);
+    }
+    model
+}
+
 fn start_arm(
     model: &Model,
     plant: &ArmParams,
@@ -141,18 +160,9 @@ fn start_arm(
     }
     let controller = AnyController::by_name(&args.controller)
         .map_err(|e| anyhow::anyhow!("--controller: {e}"))?;
-    let tool = args
-        .tool
-        .as_deref()
-        .map(puma_model::Tool::load)
-        .transpose()
-        .map_err(|e| anyhow::anyhow!("--tool: {e}"))?;
+    let tool = load_tool(args.tool.as_deref())?;
     let scene = puma_sim::Scene::load(&args.scene).map_err(|e| anyhow::anyhow!("--scene: {e}"))?;
-    let mut model = model.clone();
-    if let Some(tool) = &tool {
-        model.mount_tool(tool);
-    }
-    let model = &model;
+    let model = &with_tool(model, tool.as_ref());
     let arm = puma_experiment::setup::simulated_arm(
         plant,
         SimOptions {
@@ -223,6 +233,7 @@ pub fn serve(
     let keys = Keys::new(&net.arm)?;
     let options = net_options(net, true);
     let arm = start_arm(model, plant, control_args)?;
+    let model = &with_tool(model, load_tool(control_args.tool.as_deref())?.as_ref());
     let session = open_session(&options)?;
     // The task and planning nodes first: once the state is published, they answer.
     let planner = PlannerNode::start(&session, &keys, model.clone())?;
@@ -282,8 +293,14 @@ pub fn planner_node(model: &Model, net: &NetArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// `puma node task`.
-pub fn task_node(model: &Model, net: &NetArgs, serve_plan: bool) -> anyhow::Result<()> {
+/// `puma node task`; `tool` is the control node's `--tool`, for the task layer's model.
+pub fn task_node(
+    model: &Model,
+    net: &NetArgs,
+    serve_plan: bool,
+    tool: Option<&str>,
+) -> anyhow::Result<()> {
+    let model = &with_tool(model, load_tool(tool)?.as_ref());
     let keys = Keys::new(&net.arm)?;
     let session = open_session(&net_options(net, false))?;
     let remote = RemoteArm::connect(&session, &keys, Duration::from_secs(30))?;

@@ -753,6 +753,59 @@ mod tests {
     }
 
     #[test]
+    fn the_contact_requests_travel_as_json_and_a_bad_target_is_named() {
+        let guard = ContactGuard::new([0.0, 0.0, -1.0], 2.0).unwrap();
+        let target = ForceTargetSpec::from_target(&ForceTarget::press_down(10.0));
+        for request in [
+            ControlRequest::FollowUntilContact {
+                path: PathSpec::Polynomial {
+                    times_s: vec![0.0, 1.0],
+                    coefficients: vec![[[0.0; 6]; N_JOINTS]],
+                },
+                guard,
+            },
+            ControlRequest::ForceTarget {
+                target: Some(target.clone()),
+            },
+            ControlRequest::ForceTarget { target: None },
+            ControlRequest::ToolLoad {
+                mass_kg: 0.5,
+                com_in_sensor_m: [0.0, 0.0, 0.05],
+            },
+        ] {
+            let text = serde_json::to_string(&ControlEnvelope {
+                version: Some(API_VERSION),
+                request: request.clone(),
+            })
+            .unwrap();
+            let back: ControlEnvelope = serde_json::from_str(&text).unwrap();
+            assert_eq!(back.request, request, "{text}");
+        }
+        let json = serde_json::to_value(&target).unwrap();
+        assert_eq!(json["force_axes"], serde_json::json!(["z"]));
+        // The spec gives back the target, and refuses what the loop could not take.
+        assert_eq!(target.to_target().unwrap(), ForceTarget::press_down(10.0));
+        let mut bad = target.clone();
+        bad.wrench[2] = -120.0;
+        assert_eq!(
+            bad.to_target().unwrap_err().field.as_deref(),
+            Some("wrench[2]")
+        );
+        let mut bad = target.clone();
+        bad.base_from_task_wxyz = Some([2.0, 0.0, 0.0, 0.0]);
+        assert_eq!(
+            bad.to_target().unwrap_err().field.as_deref(),
+            Some("base_from_task_wxyz")
+        );
+        let mut bad = target;
+        bad.force_axes = vec![TaskAxis::Z, TaskAxis::Z];
+        assert_eq!(
+            bad.to_target().unwrap_err().field.as_deref(),
+            Some("force_axes")
+        );
+    }
+
+    #[test]
     fn a_state_before_any_motion_publishes_no_margin_rather_than_a_zero_one() {
         let state = test_state(MotionStats::empty());
         let json = serde_json::to_value(&state).unwrap();

@@ -212,6 +212,22 @@ fn identify_approach_press_slide_and_retract_on_the_pad() {
         "{max} vs {slid:?}"
     );
     assert!((in_contact_s - slid.in_contact_s).abs() < 1e-6);
+    // The press's figures too.
+    let (rms, max, _, ticks) = logged_force_figures(
+        &log,
+        pressed.start_t_s,
+        pressed.start_t_s + pressed.duration_s,
+        10.0,
+    );
+    assert_eq!(ticks, pressed.ticks, "the press's ticks");
+    assert!(
+        (rms - pressed.force_rms_error_n).abs() < 1e-5,
+        "{rms} vs {pressed:?}"
+    );
+    assert!(
+        (max - pressed.force_max_error_n).abs() < 1e-5,
+        "{max} vs {pressed:?}"
+    );
     // The approach's impact peak is the largest logged force over its phase.
     let (_, peak_err, _, _) = logged_force_figures(
         &log,
