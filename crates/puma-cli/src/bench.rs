@@ -148,7 +148,50 @@ pub fn run(model: &Model, plant: &ArmParams, effort: Effort) -> Vec<Timing> {
         what: "plant sub-step (friction, backlash, motors)",
         median_ns: sim_step_ns(plant, effort),
     });
+    let (render, detect) = vision_ns(effort);
+    out.push(Timing {
+        key: "render_ns",
+        what: "camera frame 640x480, one tag at 0.4 m",
+        median_ns: render,
+    });
+    out.push(Timing {
+        key: "detect_ns",
+        what: "AprilTag detection in that frame",
+        median_ns: detect,
+    });
     out
+}
+
+/// Rendering and detecting one frame of the nominal camera with a tag36h11 tag (80 mm) at
+/// 0.4 m, turned and tilted: median over frames (each a millisecond or more, so fewer calls
+/// than the model routines').
+fn vision_ns(effort: Effort) -> (f64, f64) {
+    use puma_vision::{AprilTag, GrayImage, PinholeCamera, Renderer, Shading, TagDetector};
+    let frames = Effort {
+        batches: effort.batches.min(21),
+        calls_per_batch: (effort.calls_per_batch / 400).max(2),
+    };
+    let camera = PinholeCamera::nominal();
+    let (Ok(renderer), Ok(mut detector), Ok(tag)) = (
+        Renderer::new(camera),
+        TagDetector::new(camera.width, camera.height),
+        AprilTag::tag36h11(7, 0.08),
+    ) else {
+        return (f64::NAN, f64::NAN);
+    };
+    let pose = puma_model::Pose::from_parts(
+        nalgebra::Translation3::new(0.03, -0.02, 0.4),
+        nalgebra::Rotation3::from_euler_angles(0.2, -0.15, 0.6),
+    );
+    let mut frame = GrayImage::filled(camera.width, camera.height, 0);
+    let shading = Shading::default();
+    let render = median_ns_per_call(frames, |_| {
+        renderer.render(&tag, &pose, &shading, &mut frame)
+    });
+    let detect = median_ns_per_call(frames, |_| {
+        std::hint::black_box(detector.detect(&frame).map(|d| d.len()).unwrap_or(0));
+    });
+    (render, detect)
 }
 
 /// One whole servo tick on a calibrated simulated arm following a slow move: read the I/O,
