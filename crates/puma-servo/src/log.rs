@@ -131,3 +131,17 @@ impl LogDrain {
         }
     }
 }
+
+/// A drain dropped without [`LogDrain::finish`] (a loop dropped on an error path, or one that
+/// never wrote files) still writes what the ring holds and closes its files, and its thread
+/// ends: without this the thread would nap forever and keep the ring's memory alive.
+impl Drop for LogDrain {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Release);
+        if let Some(h) = self.handle.take() {
+            if h.join().is_err() {
+                eprintln!("puma-log: the log thread panicked; its files may be incomplete");
+            }
+        }
+    }
+}

@@ -441,3 +441,31 @@ fn a_rotating_log_resumes_in_a_new_file_after_a_write_error() {
     std::fs::remove_dir_all(&dir).ok();
     std::fs::remove_dir_all(&gone).ok();
 }
+
+/// A loop dropped on an error path drops its drain without `finish`: the records pushed so far
+/// are still written and the file closed (readable, complete), and the thread ends.
+#[test]
+fn a_drain_dropped_without_finish_still_writes_every_record() {
+    let dir = temp_dir("dropped");
+    let path = dir.join("run.mcap");
+    let (mut producer, drain) = log_ring(
+        1 << 12,
+        LogFiles {
+            mcap: Some(path.clone()),
+            ..LogFiles::default()
+        },
+    )
+    .unwrap();
+    let n = 3000;
+    for k in 0..n {
+        producer.push(record(k));
+    }
+    assert_eq!(producer.dropped(), 0);
+    // The producer first (as a loop drops its fields), then the drain: the drop joins the
+    // thread, so the file is closed when it returns.
+    drop(producer);
+    drop(drain);
+    let table = read_mcap(&path).unwrap();
+    assert_eq!(table.rows.len(), n as usize);
+    assert_row(&table, n as usize - 1, &record(n - 1));
+}

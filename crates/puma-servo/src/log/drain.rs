@@ -118,7 +118,8 @@ impl Drain {
         stop: Arc<AtomicBool>,
     ) -> LogSummary {
         loop {
-            let stopping = stop.load(Ordering::Acquire);
+            // A producer that is gone pushes nothing more: drain what is left and end.
+            let stopping = stop.load(Ordering::Acquire) || ring.is_abandoned();
             if ring.is_empty() {
                 if stopping {
                     break;
