@@ -13,11 +13,14 @@
 //!   ([`estimate_tag_pose`]), with its reprojection error;
 //! * [`image`]: the grayscale frame ([`GrayImage`]).
 //!
-//! The detector is this crate's heavy dependency; nothing below it in the stack needs it.
+//! The detector is this crate's heavy dependency and its own feature (`detector`, on by
+//! default): the task executor takes the camera model, the servo laws and the hand-eye solver
+//! without it.
 
 #![deny(missing_docs)]
 
 pub mod camera;
+#[cfg(feature = "detector")]
 pub mod detect;
 pub mod image;
 pub mod pose;
@@ -25,6 +28,7 @@ pub mod render;
 pub mod tag;
 
 pub use camera::{Distortion, PinholeCamera};
+#[cfg(feature = "detector")]
 pub use detect::{TagDetection, TagDetector};
 pub use image::GrayImage;
 pub use pose::{estimate_tag_pose, TagPose};
