@@ -6,14 +6,17 @@
 //! `size_m` is the edge of the black square (8 of its 10 cells; the outer ring of cells is
 //! white, the quiet zone every detector needs). Bit `i` of the family's code for `id`, most
 //! significant first, is the cell at column `bit_x[i] + 1`, row `bit_y[i] + 1` of the 10 x 10
-//! grid, white when set: the layout of the AprilTag library's `apriltag_to_image`, read from
-//! the family the detector decodes with, so the target drawn and the code decoded are one table.
+//! grid, white when set: the layout of the AprilTag library's `apriltag_to_image`, with the
+//! family's tables in [`tag36h11`] (checked against the detector's own copy, so the
+//! target drawn and the code decoded are one table).
 
-use kornia_apriltag::family::TagFamily;
+pub mod tag36h11;
+
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
 use crate::VisionError;
+use tag36h11::{BIT_X, BIT_Y, CODES, NBITS};
 
 /// Cells across the whole tag, quiet zone included.
 pub const GRID_CELLS: usize = 10;
@@ -45,9 +48,7 @@ pub enum Surface {
 impl AprilTag {
     /// Tag `id` of tag36h11 with a black square of `size_m`.
     pub fn tag36h11(id: u16, size_m: f64) -> Result<Self, VisionError> {
-        let family = TagFamily::tag36_h11()
-            .map_err(|e| VisionError::Detector(format!("the tag36h11 family: {e:?}")))?;
-        let Some(&code) = family.code_data.get(id as usize) else {
+        let Some(&code) = CODES.get(id as usize) else {
             return Err(VisionError::Invalid {
                 field: "id",
                 value: id as f64,
@@ -69,10 +70,10 @@ impl AprilTag {
                 cells[r * GRID_CELLS + c] = true;
             }
         }
-        for i in 0..family.nbits {
-            if code & (1usize << (family.nbits - 1 - i)) != 0 {
-                let c = family.bit_x[i] as usize + border_start;
-                let r = family.bit_y[i] as usize + border_start;
+        for i in 0..NBITS {
+            if code & (1u64 << (NBITS - 1 - i)) != 0 {
+                let c = BIT_X[i] as usize + border_start;
+                let r = BIT_Y[i] as usize + border_start;
                 cells[r * GRID_CELLS + c] = true;
             }
         }
@@ -140,13 +141,28 @@ mod tests {
         let other = AprilTag::tag36h11(1, 0.08).unwrap();
         assert_ne!(tag.cells, other.cells);
         // 36 data bits: the 6 x 6 interior holds exactly the code's set bits.
-        let family = TagFamily::tag36_h11().unwrap();
         let white_inside = (2..8)
             .flat_map(|r| (2..8).map(move |c| (r, c)))
             .filter(|(r, c)| tag.cells[r * GRID_CELLS + c])
             .count();
-        assert_eq!(white_inside, family.code_data[0].count_ones() as usize);
+        assert_eq!(white_inside, CODES[0].count_ones() as usize);
         assert!(AprilTag::tag36h11(600, 0.08).is_err());
         assert!(AprilTag::tag36h11(3, 0.0).is_err());
+    }
+
+    /// The tables drawn from are the detector's, code for code and bit for bit.
+    #[cfg(feature = "detector")]
+    #[test]
+    fn the_family_tables_are_the_detectors() {
+        let family = kornia_apriltag::family::TagFamily::tag36_h11().unwrap();
+        assert_eq!(family.nbits, NBITS);
+        assert_eq!(family.code_data.len(), CODES.len());
+        for (id, (&theirs, &ours)) in family.code_data.iter().zip(CODES.iter()).enumerate() {
+            assert_eq!(theirs as u64, ours, "code {id}");
+        }
+        for i in 0..NBITS {
+            assert_eq!(family.bit_x[i] as u8, BIT_X[i], "bit {i} column");
+            assert_eq!(family.bit_y[i] as u8, BIT_Y[i], "bit {i} row");
+        }
     }
 }
