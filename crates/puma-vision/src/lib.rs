@@ -11,7 +11,11 @@
 //!   frames, a real camera's and image files ([`TagDetector`]);
 //! * [`pose`]: the tag's pose from its corners through the full camera model
 //!   ([`estimate_tag_pose`]), with its reprojection error;
-//! * [`image`]: the grayscale frame ([`GrayImage`]).
+//! * [`image`]: the grayscale frame ([`GrayImage`]);
+//! * [`mount`]: where a camera is, on the flange or fixed ([`CameraMount`]);
+//! * [`scene`]: the targets on the table, still or moving, and occlusions ([`VisualScene`]);
+//! * [`sensor`]: the simulated camera: frame rate, exposure, latency, motion blur, noise, and
+//!   a true lens and mount hidden behind the nominal ones ([`SimulatedCamera`]).
 //!
 //! The detector is this crate's heavy dependency and its own feature (`detector`, on by
 //! default): the task executor takes the camera model, the servo laws and the hand-eye solver
@@ -23,16 +27,22 @@ pub mod camera;
 #[cfg(feature = "detector")]
 pub mod detect;
 pub mod image;
+pub mod mount;
 pub mod pose;
 pub mod render;
+pub mod scene;
+pub mod sensor;
 pub mod tag;
 
 pub use camera::{Distortion, PinholeCamera};
 #[cfg(feature = "detector")]
 pub use detect::{TagDetection, TagDetector};
 pub use image::GrayImage;
+pub use mount::{look_at, CameraMount, MountKind};
 pub use pose::{estimate_tag_pose, TagPose};
-pub use render::{Renderer, Shading};
+pub use render::{Renderer, Shading, TagView};
+pub use scene::{Interval, PlacedTag, TargetMotion, VisualScene};
+pub use sensor::{CameraSpec, Frame, Perturbation, SensorNoise, SimulatedCamera};
 pub use tag::AprilTag;
 
 /// Why a vision routine cannot do what it was asked.

@@ -10,6 +10,7 @@
 //! camera: they are computed once, when the renderer is made.
 
 use nalgebra::{Point3, Vector2, Vector3};
+use serde::{Deserialize, Serialize};
 
 use crate::camera::PinholeCamera;
 use crate::image::GrayImage;
@@ -19,9 +20,8 @@ use puma_model::Pose;
 /// Sub-samples per pixel edge where an edge crosses the pixel.
 const SUPERSAMPLE: usize = 4;
 
-/// Grey levels of the scene (0-255): the tag's black and white under the scene's light, and
-/// the surface it lies on.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Grey levels of the scene (0-255) and the lens's light fall-off.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Shading {
     /// A black cell.
     pub black: f64,
@@ -29,17 +29,30 @@ pub struct Shading {
     pub white: f64,
     /// Outside the tag.
     pub background: f64,
+    /// Vignetting, 0 (none) to 1 (the natural cos^4 fall-off of a simple lens: the image's
+    /// corners of the nominal camera get 64 % of the centre's light).
+    pub vignetting: f64,
 }
 
 impl Default for Shading {
-    /// Matte print under even light: black 30, white 220, a grey table 110.
+    /// Matte print under even light: black 30, white 220, a grey table 110, no vignetting.
     fn default() -> Self {
         Self {
             black: 30.0,
             white: 220.0,
             background: 110.0,
+            vignetting: 0.0,
         }
     }
+}
+
+/// One target as the camera sees it at one instant of an exposure.
+#[derive(Debug, Clone, Copy)]
+pub struct TagView<'a> {
+    /// The target.
+    pub tag: &'a AprilTag,
+    /// Its frame in the camera frame at that instant.
+    pub camera_from_tag: Pose,
 }
 
 /// The renderer of one camera.
@@ -51,7 +64,13 @@ pub struct Renderer {
     corner_rays: Vec<Vector2<f64>>,
     /// The same of the pixels' centres.
     centre_rays: Vec<Vector2<f64>>,
+    /// `cos^4` of each pixel's angle off the optical axis.
+    cos4: Vec<f32>,
 }
+
+/// Points projected along each edge of a tag's outer square to bound it in the image (the
+/// lens bends straight edges).
+const EDGE_SAMPLES: usize = 8;
 
 impl Renderer {
     /// The renderer of `camera` (checked).
@@ -70,10 +89,18 @@ impl Renderer {
                 centre_rays.push(camera.normalised(&Vector2::new(i as f64, j as f64)));
             }
         }
+        let cos4 = centre_rays
+            .iter()
+            .map(|n| {
+                let c2 = 1.0 / (1.0 + n.norm_squared());
+                (c2 * c2) as f32
+            })
+            .collect();
         Ok(Self {
             camera,
             corner_rays,
             centre_rays,
+            cos4,
         })
     }
 
@@ -82,7 +109,8 @@ impl Renderer {
         &self.camera
     }
 
-    /// Draws `tag`, at `camera_from_tag`, into `out` (resized to the camera's image).
+    /// Draws `tag`, at `camera_from_tag`, into `out` (resized to the camera's image): one
+    /// instant, no noise.
     pub fn render(
         &self,
         tag: &AprilTag,
@@ -90,46 +118,155 @@ impl Renderer {
         shading: &Shading,
         out: &mut GrayImage,
     ) {
+        let mut radiance = Vec::new();
+        let view = [TagView {
+            tag,
+            camera_from_tag: *camera_from_tag,
+        }];
+        self.render_exposure(&view, 1, shading, &mut radiance);
+        out.width = self.camera.width;
+        out.height = self.camera.height;
+        out.pixels.clear();
+        out.pixels
+            .extend(radiance.iter().map(|v| v.round().clamp(0.0, 255.0) as u8));
+    }
+
+    /// The light each pixel gathers over an exposure (grey levels, not quantised), written
+    /// into `radiance` (resized to the image): `views` holds `instants` groups of the same
+    /// tags, one group per instant spread over the exposure, and each pixel averages its
+    /// instants (motion blur). Only the pixels the tags can cover are traced; the rest see the
+    /// background.
+    pub fn render_exposure(
+        &self,
+        views: &[TagView],
+        instants: usize,
+        shading: &Shading,
+        radiance: &mut Vec<f32>,
+    ) {
         let (w, h) = (self.camera.width, self.camera.height);
-        out.width = w;
-        out.height = h;
-        out.pixels.resize(w * h, 0);
-        let plane = TagPlane::new(camera_from_tag);
-        let value = |n: &Vector2<f64>| match plane.surface(tag, n) {
+        radiance.clear();
+        let vignetting = shading.vignetting.clamp(0.0, 1.0) as f32;
+        let light = |k: usize| 1.0 - vignetting * (1.0 - self.cos4[k]);
+        radiance.extend((0..w * h).map(|k| shading.background as f32 * light(k)));
+        let instants = instants.max(1);
+        if views.is_empty() || views.len() % instants != 0 {
+            return;
+        }
+        let per_instant = views.len() / instants;
+        let planes: Vec<(&AprilTag, TagPlane)> = views
+            .iter()
+            .map(|v| (v.tag, TagPlane::new(&v.camera_from_tag)))
+            .collect();
+        let Some((u0, v0, u1, v1)) = self.covered(views) else {
+            return;
+        };
+        let surface = |group: &[(&AprilTag, TagPlane)], n: &Vector2<f64>| {
+            group
+                .iter()
+                .map(|(tag, plane)| plane.surface(tag, n))
+                .find(|s| *s != Surface::Outside)
+                .unwrap_or(Surface::Outside)
+        };
+        let level = |s: Surface| match s {
             Surface::Black => shading.black,
             Surface::White => shading.white,
             Surface::Outside => shading.background,
         };
-        for j in 0..h {
-            for i in 0..w {
+        for j in v0..=v1 {
+            for i in u0..=u1 {
                 let corners = [
                     self.corner_rays[j * (w + 1) + i],
                     self.corner_rays[j * (w + 1) + i + 1],
                     self.corner_rays[(j + 1) * (w + 1) + i],
                     self.corner_rays[(j + 1) * (w + 1) + i + 1],
                 ];
-                let centre = plane.surface(tag, &self.centre_rays[j * w + i]);
-                let uniform = corners.iter().all(|c| plane.surface(tag, c) == centre);
-                let level = if uniform {
-                    value(&self.centre_rays[j * w + i])
-                } else {
-                    let mut sum = 0.0;
-                    for sj in 0..SUPERSAMPLE {
-                        let b = (sj as f64 + 0.5) / SUPERSAMPLE as f64;
-                        for si in 0..SUPERSAMPLE {
-                            let a = (si as f64 + 0.5) / SUPERSAMPLE as f64;
-                            let n = corners[0] * ((1.0 - a) * (1.0 - b))
-                                + corners[1] * (a * (1.0 - b))
-                                + corners[2] * ((1.0 - a) * b)
-                                + corners[3] * (a * b);
-                            sum += value(&n);
+                let mut total = 0.0;
+                for group in planes.chunks(per_instant) {
+                    let centre = surface(group, &self.centre_rays[j * w + i]);
+                    let uniform = corners.iter().all(|c| surface(group, c) == centre);
+                    total += if uniform {
+                        level(centre)
+                    } else {
+                        let mut sum = 0.0;
+                        for sj in 0..SUPERSAMPLE {
+                            let b = (sj as f64 + 0.5) / SUPERSAMPLE as f64;
+                            for si in 0..SUPERSAMPLE {
+                                let a = (si as f64 + 0.5) / SUPERSAMPLE as f64;
+                                let n = corners[0] * ((1.0 - a) * (1.0 - b))
+                                    + corners[1] * (a * (1.0 - b))
+                                    + corners[2] * ((1.0 - a) * b)
+                                    + corners[3] * (a * b);
+                                sum += level(surface(group, &n));
+                            }
                         }
-                    }
-                    sum / (SUPERSAMPLE * SUPERSAMPLE) as f64
-                };
-                out.pixels[j * w + i] = level.round().clamp(0.0, 255.0) as u8;
+                        sum / (SUPERSAMPLE * SUPERSAMPLE) as f64
+                    };
+                }
+                let k = j * w + i;
+                radiance[k] = (total / instants as f64) as f32 * light(k);
             }
         }
+    }
+
+    /// The pixel rectangle (inclusive) the tags' outer squares can cover over all the views,
+    /// two pixels wider each side; the whole image when a tag is partly behind the camera;
+    /// `None` when nothing is in view.
+    fn covered(&self, views: &[TagView]) -> Option<(usize, usize, usize, usize)> {
+        let (w, h) = (self.camera.width as f64, self.camera.height as f64);
+        let whole = Some((0, 0, w as usize - 1, h as usize - 1));
+        // Far off the axis a barrel lens's polynomial folds back into the image: a point
+        // beyond the image's own field (with some margin) bounds nothing.
+        let field_r2 = 1.5
+            * [
+                0,
+                w as usize,
+                (w as usize + 1) * h as usize,
+                (w as usize + 1) * (h as usize + 1) - 1,
+            ]
+            .iter()
+            .map(|&k| self.corner_rays[k].norm_squared())
+            .fold(0.0, f64::max);
+        let (mut u0, mut v0, mut u1, mut v1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+        for view in views {
+            let half = view.tag.cell_m() * crate::tag::GRID_CELLS as f64 / 2.0;
+            let corners = [(-half, -half), (half, -half), (half, half), (-half, half)];
+            for e in 0..4 {
+                let (a, b) = (corners[e], corners[(e + 1) % 4]);
+                for k in 0..=EDGE_SAMPLES {
+                    let t = k as f64 / EDGE_SAMPLES as f64;
+                    let p = Point3::new(a.0 + (b.0 - a.0) * t, a.1 + (b.1 - a.1) * t, 0.0);
+                    let in_camera = view.camera_from_tag * p;
+                    if in_camera.z > 0.0
+                        && (in_camera.x.powi(2) + in_camera.y.powi(2))
+                            > field_r2 * in_camera.z.powi(2)
+                    {
+                        return whole;
+                    }
+                    match self.camera.project(&in_camera) {
+                        Some(px) => {
+                            u0 = u0.min(px.x);
+                            v0 = v0.min(px.y);
+                            u1 = u1.max(px.x);
+                            v1 = v1.max(px.y);
+                        }
+                        // Behind the camera: the tag can be anywhere in the image.
+                        None => return whole,
+                    }
+                }
+            }
+        }
+        let margin = 2.0;
+        let (u0, v0) = ((u0 - margin).max(0.0), (v0 - margin).max(0.0));
+        let (u1, v1) = ((u1 + margin).min(w - 1.0), (v1 + margin).min(h - 1.0));
+        if !(u0 <= u1 && v0 <= v1) {
+            return None;
+        }
+        Some((
+            u0.floor() as usize,
+            v0.floor() as usize,
+            u1.ceil() as usize,
+            v1.ceil() as usize,
+        ))
     }
 
     /// Where the tag's black-square corners project (px), in [`AprilTag::corners_m`]'s order:
