@@ -11,7 +11,10 @@
 //!   frames, a real camera's and image files ([`TagDetector`]);
 //! * [`pose`]: the tag's pose from its corners through the full camera model
 //!   ([`estimate_tag_pose`]), with its reprojection error;
-//! * [`image`]: the grayscale frame ([`GrayImage`]).
+//! * [`image`]: the grayscale frame ([`GrayImage`]);
+//! * [`hand_eye`]: hand-eye calibration, `AX = XB` by Park and Martin's method, for a camera on
+//!   the flange ([`solve_eye_in_hand`]) or fixed in the world ([`solve_eye_to_hand`]), with the
+//!   stations' consistency.
 //!
 //! The detector is this crate's heavy dependency and its own feature (`detector`, on by
 //! default): the task executor takes the camera model, the servo laws and the hand-eye solver
@@ -22,6 +25,7 @@
 pub mod camera;
 #[cfg(feature = "detector")]
 pub mod detect;
+pub mod hand_eye;
 pub mod image;
 pub mod pose;
 pub mod render;
@@ -30,6 +34,10 @@ pub mod tag;
 pub use camera::{Distortion, PinholeCamera};
 #[cfg(feature = "detector")]
 pub use detect::{TagDetection, TagDetector};
+pub use hand_eye::{
+    solve_eye_in_hand, solve_eye_to_hand, EyeToHandSolution, HandEyeResiduals, HandEyeSolution,
+    HandEyeStation, PairResidual, StationResidual,
+};
 pub use image::GrayImage;
 pub use pose::{estimate_tag_pose, TagPose};
 pub use render::{Renderer, Shading};
@@ -51,4 +59,9 @@ pub enum VisionError {
     /// The detector refused.
     #[error("the tag detector: {0}")]
     Detector(String),
+    /// A set of measurements the quantity asked for cannot be found from: too few, a
+    /// non-finite one, or too little variety (motions too small or about one axis); the
+    /// message says which and how many.
+    #[error("degenerate input: {0}")]
+    Degenerate(String),
 }
