@@ -15,7 +15,8 @@
 //!
 //! The detector is this crate's heavy dependency and its own feature (`detector`, on by
 //! default): the task executor takes the camera model, the servo laws and the hand-eye solver
-//! without it.
+//! without it. The tag (whose code is the detector's family table), the renderer and the pose
+//! estimate (which take the tag) come with the detector.
 
 #![deny(missing_docs)]
 
@@ -23,16 +24,24 @@ pub mod camera;
 #[cfg(feature = "detector")]
 pub mod detect;
 pub mod image;
+// The tag reads its code from the detector's family table, and the pose and the renderer take
+// the tag: all three come with the detector.
+#[cfg(feature = "detector")]
 pub mod pose;
+#[cfg(feature = "detector")]
 pub mod render;
+#[cfg(feature = "detector")]
 pub mod tag;
 
 pub use camera::{Distortion, PinholeCamera};
 #[cfg(feature = "detector")]
 pub use detect::{TagDetection, TagDetector};
 pub use image::GrayImage;
+#[cfg(feature = "detector")]
 pub use pose::{estimate_tag_pose, TagPose};
+#[cfg(feature = "detector")]
 pub use render::{Renderer, Shading};
+#[cfg(feature = "detector")]
 pub use tag::AprilTag;
 
 /// Why a vision routine cannot do what it was asked.
