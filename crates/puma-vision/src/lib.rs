@@ -11,7 +11,10 @@
 //!   frames, a real camera's and image files ([`TagDetector`]);
 //! * [`pose`]: the tag's pose from its corners through the full camera model
 //!   ([`estimate_tag_pose`]), with its reprojection error;
-//! * [`image`]: the grayscale frame ([`GrayImage`]).
+//! * [`image`]: the grayscale frame ([`GrayImage`]);
+//! * [`visual_servo`]: the visual-servoing laws, IBVS on the tag's corners and PBVS on its pose
+//!   (Chaumette & Hutchinson 2006), latency compensation, the camera's twist as the tool
+//!   point's in base axes and its saturation ([`ibvs_control`], [`pbvs_control`]).
 //!
 //! The detector is this crate's heavy dependency and its own feature (`detector`, on by
 //! default): the task executor takes the camera model, the servo laws and the hand-eye solver
@@ -32,6 +35,7 @@ pub mod pose;
 pub mod render;
 #[cfg(feature = "detector")]
 pub mod tag;
+pub mod visual_servo;
 
 pub use camera::{Distortion, PinholeCamera};
 #[cfg(feature = "detector")]
@@ -43,6 +47,11 @@ pub use pose::{estimate_tag_pose, TagPose};
 pub use render::{Renderer, Shading};
 #[cfg(feature = "detector")]
 pub use tag::AprilTag;
+pub use visual_servo::{
+    camera_twist_to_tool_base, ibvs_control, pbvs_control, predict_camera_from_tag,
+    predict_ibvs_features, saturate_twist, IbvsCommand, IbvsFeatures, IbvsGoal, InteractionChoice,
+    PbvsCommand, PbvsFormulation, Twist,
+};
 
 /// Why a vision routine cannot do what it was asked.
 #[derive(Debug, thiserror::Error, PartialEq)]
