@@ -18,8 +18,7 @@
 //!
 //! The detector is this crate's heavy dependency and its own feature (`detector`, on by
 //! default): the task executor takes the camera model, the servo laws and the hand-eye solver
-//! without it. The tag (whose code is the detector's family table), the renderer and the pose
-//! estimate (which take the tag) come with the detector.
+//! without it.
 
 #![deny(missing_docs)]
 
@@ -27,13 +26,8 @@ pub mod camera;
 #[cfg(feature = "detector")]
 pub mod detect;
 pub mod image;
-// The tag reads its code from the detector's family table, and the pose and the renderer take
-// the tag: all three come with the detector.
-#[cfg(feature = "detector")]
 pub mod pose;
-#[cfg(feature = "detector")]
 pub mod render;
-#[cfg(feature = "detector")]
 pub mod tag;
 pub mod visual_servo;
 
@@ -41,11 +35,8 @@ pub use camera::{Distortion, PinholeCamera};
 #[cfg(feature = "detector")]
 pub use detect::{TagDetection, TagDetector};
 pub use image::GrayImage;
-#[cfg(feature = "detector")]
 pub use pose::{estimate_tag_pose, TagPose};
-#[cfg(feature = "detector")]
 pub use render::{Renderer, Shading};
-#[cfg(feature = "detector")]
 pub use tag::AprilTag;
 pub use visual_servo::{
     camera_twist_to_tool_base, ibvs_control, pbvs_control, predict_camera_from_tag,
