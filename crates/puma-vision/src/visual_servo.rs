@@ -127,9 +127,8 @@ pub enum InteractionChoice {
     Mean,
 }
 
-/// What the camera sees of the tag's four corners, in the order of the tag's `corners_m()`
-/// (bottom-left, bottom-right, top-right, top-left as printed): the IBVS features and their
-/// depths.
+/// What the camera sees of the tag's four corners, in [`crate::AprilTag::corners_m`]'s order:
+/// the IBVS features and their depths.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct IbvsFeatures {
     /// Undistorted normalised coordinates `(X / Z, Y / Z)` of each corner.
@@ -143,7 +142,7 @@ pub struct IbvsFeatures {
 impl IbvsFeatures {
     /// From detected corners: the pixels undistorted through `camera`, the depths from the
     /// current pose estimate `camera_from_tag` and the corners in the tag's frame
-    /// (`tag_corners_m`, the tag's `corners_m()`, in the same order as `corners_px`).
+    /// (`tag_corners_m`, [`crate::AprilTag::corners_m`], in the same order as `corners_px`).
     pub fn from_pixels(
         camera: &PinholeCamera,
         corners_px: &[Vector2<f64>; 4],

@@ -13,7 +13,7 @@ use puma_model::Pose;
 use puma_vision::visual_servo::{interaction_matrix, point_interaction_matrix, pseudo_inverse};
 use puma_vision::{
     camera_twist_to_tool_base, ibvs_control, pbvs_control, predict_camera_from_tag,
-    predict_ibvs_features, saturate_twist, IbvsFeatures, IbvsGoal, InteractionChoice,
+    predict_ibvs_features, saturate_twist, AprilTag, IbvsFeatures, IbvsGoal, InteractionChoice,
     PbvsFormulation, PinholeCamera, Twist, VisionError,
 };
 use rand::{Rng, SeedableRng};
@@ -44,16 +44,9 @@ fn exp_twist(twist: &Twist, dt_s: f64) -> Pose {
     Pose::from_parts(Translation3::from(jacobian * v), Rotation3::new(w))
 }
 
-/// The tag's corners in its frame, in `AprilTag::corners_m`'s order (the tag itself needs the
-/// detector feature, which these tests do without).
+/// The 80 mm tag's corners in its frame.
 fn tag_corners() -> [Vector2<f64>; 4] {
-    let s = TAG_SIZE_M / 2.0;
-    [
-        Vector2::new(-s, s),
-        Vector2::new(s, s),
-        Vector2::new(s, -s),
-        Vector2::new(-s, -s),
-    ]
+    AprilTag::tag36h11(0, TAG_SIZE_M).unwrap().corners_m()
 }
 
 /// The goal: the camera 0.4 m above the tag, looking straight down at it, the tag centred (the
