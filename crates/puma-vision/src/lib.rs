@@ -18,7 +18,10 @@
 //!   a true lens and mount hidden behind the nominal ones ([`SimulatedCamera`]);
 //! * [`hand_eye`]: hand-eye calibration, `AX = XB` by Park and Martin's method, for a camera on
 //!   the flange ([`solve_eye_in_hand`]) or fixed in the world ([`solve_eye_to_hand`]), with the
-//!   stations' consistency.
+//!   stations' consistency;
+//! * [`visual_servo`]: the visual-servoing laws, IBVS on the tag's corners and PBVS on its pose
+//!   (Chaumette & Hutchinson 2006), latency compensation, the camera's twist as the tool
+//!   point's in base axes and its saturation ([`ibvs_control`], [`pbvs_control`]).
 //!
 //! The detector is this crate's heavy dependency and its own feature (`detector`, on by
 //! default): the task executor takes the camera model, the servo laws and the hand-eye solver
@@ -37,6 +40,7 @@ pub mod render;
 pub mod scene;
 pub mod sensor;
 pub mod tag;
+pub mod visual_servo;
 
 pub use camera::{Distortion, PinholeCamera};
 #[cfg(feature = "detector")]
@@ -52,6 +56,11 @@ pub use render::{Renderer, Shading, TagView};
 pub use scene::{Interval, PlacedTag, TargetMotion, VisualScene};
 pub use sensor::{CameraSpec, Frame, Perturbation, SensorNoise, SimulatedCamera};
 pub use tag::AprilTag;
+pub use visual_servo::{
+    camera_twist_to_tool_base, ibvs_control, pbvs_control, predict_camera_from_tag,
+    predict_ibvs_features, saturate_twist, IbvsCommand, IbvsFeatures, IbvsGoal, InteractionChoice,
+    PbvsCommand, PbvsFormulation, Twist,
+};
 
 /// Why a vision routine cannot do what it was asked.
 #[derive(Debug, thiserror::Error, PartialEq)]
