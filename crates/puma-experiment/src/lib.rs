@@ -30,7 +30,11 @@
 //! * [`setup`]: the parameter sets by name or file, the loop's I/O constants in a model's
 //!   joint convention, and the simulated arm a parameter set describes;
 //! * [`rig`]: the project's test rigs for any controller: the test motion and the fault
-//!   campaign with the supervisor's verdict.
+//!   campaign with the supervisor's verdict;
+//! * [`vision_bench`]: the simulated arm and its camera on one clock, frames through the
+//!   detector;
+//! * [`visual`]: the visual-servo scenario (`--scenario visual-servo`): hand-eye calibration,
+//!   IBVS and PBVS from an offset start, tracking a moving tag.
 
 #![deny(missing_docs)]
 
@@ -39,3 +43,5 @@ pub mod force;
 pub mod plots;
 pub mod rig;
 pub mod setup;
+pub mod vision_bench;
+pub mod visual;

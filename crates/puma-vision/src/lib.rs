@@ -19,6 +19,8 @@
 //! * [`hand_eye`]: hand-eye calibration, `AX = XB` by Park and Martin's method, for a camera on
 //!   the flange ([`solve_eye_in_hand`]) or fixed in the world ([`solve_eye_to_hand`]), with the
 //!   stations' consistency;
+//! * [`servo_controller`]: a task's visual-servo controller: latency compensation, the law, the
+//!   stream's twist, convergence and the stop on stale data ([`VisualServoController`]);
 //! * [`visual_servo`]: the visual-servoing laws, IBVS on the tag's corners and PBVS on its pose
 //!   (Chaumette & Hutchinson 2006), latency compensation, the camera's twist as the tool
 //!   point's in base axes and its saturation ([`ibvs_control`], [`pbvs_control`]).
@@ -39,6 +41,7 @@ pub mod pose;
 pub mod render;
 pub mod scene;
 pub mod sensor;
+pub mod servo_controller;
 pub mod tag;
 pub mod visual_servo;
 
@@ -55,6 +58,9 @@ pub use pose::{estimate_tag_pose, TagPose};
 pub use render::{Renderer, Shading, TagView};
 pub use scene::{Interval, PlacedTag, TargetMotion, VisualScene};
 pub use sensor::{CameraSpec, Frame, Perturbation, SensorNoise, SimulatedCamera};
+pub use servo_controller::{
+    Decision, FrameStep, Sighting, VisualLaw, VisualServoController, VisualServoSettings,
+};
 pub use tag::AprilTag;
 pub use visual_servo::{
     camera_twist_to_tool_base, ibvs_control, pbvs_control, predict_camera_from_tag,

@@ -276,12 +276,7 @@ impl Renderer {
         tag: &AprilTag,
         camera_from_tag: &Pose,
     ) -> Option<[Vector2<f64>; 4]> {
-        let mut out = [Vector2::zeros(); 4];
-        for (k, c) in tag.corners_m().iter().enumerate() {
-            let p = camera_from_tag * Point3::new(c.x, c.y, 0.0);
-            out[k] = self.camera.project(&p)?;
-        }
-        Some(out)
+        tag.corner_pixels(&self.camera, camera_from_tag)
     }
 }
 

@@ -48,8 +48,10 @@ pub struct PlacedTag {
     pub tag: AprilTag,
     /// Its frame in the base frame at time 0.
     pub base_from_tag: Pose,
-    /// How it moves from there.
+    /// How it moves from there ...
     pub motion: TargetMotion,
+    /// ... from this time on (s, arm clock); still before.
+    pub motion_from_s: f64,
 }
 
 /// A time interval (s, on the arm's clock).
@@ -85,11 +87,13 @@ impl PlacedTag {
             tag: AprilTag::tag36h11(id, 0.08)?,
             base_from_tag: face_up_at(x_m, y_m),
             motion: TargetMotion::Still,
+            motion_from_s: 0.0,
         })
     }
 
     /// Its frame in the base frame at `t_s`.
     pub fn base_from_tag_at(&self, t_s: f64) -> Pose {
+        let t_s = t_s - self.motion_from_s;
         let offset = match self.motion {
             TargetMotion::Still => Vector3::zeros(),
             TargetMotion::Line {

@@ -100,6 +100,22 @@ impl AprilTag {
         }
     }
 
+    /// Where the black square's corners project through `camera` (px), in
+    /// [`AprilTag::corners_m`]'s order, with the tag at `camera_from_tag`; `None` when one is
+    /// behind the camera.
+    pub fn corner_pixels(
+        &self,
+        camera: &crate::camera::PinholeCamera,
+        camera_from_tag: &puma_model::Pose,
+    ) -> Option<[Vector2<f64>; 4]> {
+        let mut out = [Vector2::zeros(); 4];
+        for (k, c) in self.corners_m().iter().enumerate() {
+            let p = camera_from_tag * nalgebra::Point3::new(c.x, c.y, 0.0);
+            out[k] = camera.project(&p)?;
+        }
+        Some(out)
+    }
+
     /// The black square's corners in the tag's frame (m), in the order detections report
     /// them: bottom-left, bottom-right, top-right, top-left as printed (`(-s, s)`, `(s, s)`,
     /// `(s, -s)`, `(-s, -s)` with `s` half the size).

@@ -1,0 +1,589 @@
+//! `puma experiment --scenario visual-servo`: vision-based control end to end on the simulated
+//! arm, with the `hand` camera (eye-in-hand, 30 Hz, 40 ms latency, noise, motion blur, and a
+//! hidden true lens and mount a seeded few millimetres, about a degree and about 1 % of focal
+//! length from the nominal ones) looking at the 80 mm tag on the table.
+//!
+//! From power-on: calibration; hand-eye calibration (10 stations around the tag, the tag's pose
+//! from each frame by the detector and PnP, Park and Martin's AX = XB); IBVS and then PBVS from
+//! the same start, 0.1 m and 20 deg from the goal (the camera 0.4 m above the tag's centre,
+//! looking down); then tracking of the tag moving at 20 mm/s. Every motion goes through the
+//! loop's stream (dead-man, shaping, supervisor). The figures are taken on the detector's
+//! corners (what the controller saw) and against the simulator's truth (what happened).
+
+use std::path::Path;
+
+use anyhow::Context as _;
+use nalgebra::{Rotation3, Translation3, Unit, Vector3};
+use puma_control::AnyController;
+use puma_hw::CalibrationOptions;
+use puma_model::rotation::angle_between;
+use puma_model::{JointVector, Model, Pose};
+use puma_servo::{Command, LogFiles, ServoConfig, ServoLoop, ServoState};
+use puma_sim::Pacing;
+use puma_vision::{
+    solve_eye_in_hand, CameraSpec, Decision, HandEyeStation, InteractionChoice, PbvsFormulation,
+    Sighting, SimulatedCamera, TargetMotion, VisualLaw, VisualScene, VisualServoController,
+    VisualServoSettings,
+};
+use serde::Serialize;
+
+use crate::experiment::ExperimentOptions;
+use crate::setup as arm_setup;
+use crate::vision_bench::{Observation, VisionBench};
+
+/// The goal: the camera this far above the tag's centre, looking straight down (m).
+pub const GOAL_HEIGHT_M: f64 = 0.4;
+/// The start's offset from the goal: 0.1 m and 20 deg.
+pub const START_OFFSET_M: f64 = 0.1;
+/// The start's rotation from the goal (deg).
+pub const START_ROTATION_DEG: f64 = 20.0;
+/// The tracked target's speed (m/s).
+pub const TRACKING_SPEED_M_S: f64 = 0.02;
+/// How long each servo run may take at most (s).
+const SERVO_TIMEOUT_S: f64 = 10.0;
+/// How long tracking runs (s).
+const TRACKING_S: f64 = 8.0;
+/// Hand-eye stations.
+const STATIONS: usize = 10;
+
+/// One servo run's figures.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct ServoRunMetrics {
+    /// Whether it converged (mean corner error under 1 px for 0.5 s) in time.
+    pub converged: bool,
+    /// From the start to the first frame of the final stretch under the threshold (s).
+    pub convergence_s: Option<f64>,
+    /// The mean corner error at the end (px, detected against the goal's pixels).
+    pub final_corner_error_px: f64,
+    /// The largest corner error at the end (px).
+    pub max_corner_error_px: f64,
+    /// The true camera's distance from the goal pose at the end (mm, the simulator's truth).
+    pub final_position_error_mm: f64,
+    /// Its rotation from it (deg).
+    pub final_rotation_error_deg: f64,
+    /// The camera's path length (m, truth).
+    pub path_length_m: f64,
+    /// The fastest joint speed (rad/s, measured).
+    pub peak_joint_speed_rad_s: f64,
+    /// Frames used and dropped.
+    pub frames_used: u64,
+    /// Frames without a usable detection.
+    pub frames_dropped: u64,
+    /// The detector's latency, exposure to use (s).
+    pub detection_latency_s: f64,
+    /// The closest any corner came to the image's border (px): positive, inside.
+    pub min_border_distance_px: f64,
+    /// The loop's state at the end.
+    pub final_state: String,
+}
+
+/// Tracking's figures.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct TrackingMetrics {
+    /// RMS of the mean corner error after the first second (px).
+    pub rms_lag_px: f64,
+    /// Its largest (px).
+    pub max_lag_px: f64,
+    /// The target's speed (m/s).
+    pub target_speed_m_s: f64,
+    /// The target's estimated speed at the end (m/s).
+    pub estimated_speed_m_s: f64,
+}
+
+/// The hand-eye calibration's figures.
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct HandEyeMetrics {
+    /// The found transform's distance from the simulator's hidden one (mm).
+    pub translation_error_mm: f64,
+    /// Its rotation from it (deg).
+    pub rotation_error_deg: f64,
+    /// The nominal transform's distance from the hidden one (mm): what calibration removed.
+    pub nominal_translation_error_mm: f64,
+    /// The nominal's rotation from it (deg).
+    pub nominal_rotation_error_deg: f64,
+    /// Stations used.
+    pub stations: usize,
+    /// RMS spread of the tag's position over the stations (mm).
+    pub rms_station_translation_mm: f64,
+    /// RMS spread of its rotation (deg).
+    pub rms_station_rotation_deg: f64,
+}
+
+/// The scenario's figures (the `metrics.json` object under `scenarios.visual-servo`).
+#[derive(Debug, Clone, Serialize, PartialEq)]
+pub struct VisualServoMetrics {
+    /// `visual-servo`.
+    pub scenario: String,
+    /// IBVS from the offset start.
+    pub ibvs: ServoRunMetrics,
+    /// PBVS from the same start.
+    pub pbvs: ServoRunMetrics,
+    /// Tracking the moving target.
+    pub tracking: TrackingMetrics,
+    /// The hand-eye calibration.
+    pub hand_eye: HandEyeMetrics,
+}
+
+/// One frame of a servo run, for the figures.
+#[derive(Debug, Clone, Serialize)]
+pub struct ServoSample {
+    /// Time from the run's start (s).
+    pub t_s: f64,
+    /// The detected corners (px).
+    pub corners_px: Option<[[f64; 2]; 4]>,
+    /// Mean corner error (px).
+    pub mean_error_px: f64,
+    /// The camera twist commanded (camera frame; m/s then rad/s).
+    pub camera_twist: [f64; 6],
+}
+
+/// A run's series.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct ServoSeries {
+    /// The run's name.
+    pub name: String,
+    /// The goal's corners (px).
+    pub goal_px: [[f64; 2]; 4],
+    /// The frames.
+    pub samples: Vec<ServoSample>,
+}
+
+/// Everything the scenario produced.
+pub struct VisualServoRun {
+    /// The figures.
+    pub metrics: VisualServoMetrics,
+    /// The series of IBVS, PBVS and tracking.
+    pub series: Vec<ServoSeries>,
+    /// The hand-eye stations' residuals: per station, translation (mm) and rotation (deg).
+    pub hand_eye_residuals: Vec<(f64, f64)>,
+}
+
+/// The camera's goal pose in the base frame: `GOAL_HEIGHT_M` above the tag, looking down,
+/// the image's x along the tag's x.
+fn goal_camera_pose(scene: &VisualScene) -> Pose {
+    let base_from_tag = scene.tags[0].base_from_tag;
+    base_from_tag * desired_camera_from_tag().inverse()
+}
+
+/// The tag seen from the goal: centred, `GOAL_HEIGHT_M` ahead, square to the camera.
+pub fn desired_camera_from_tag() -> Pose {
+    Pose::from_parts(
+        Translation3::new(0.0, 0.0, GOAL_HEIGHT_M),
+        Rotation3::identity(),
+    )
+}
+
+/// The start: the goal moved 0.1 m and turned 20 deg (mostly about the optical axis, some
+/// tilt), in the goal camera's frame.
+pub fn start_camera_pose(goal: &Pose) -> Pose {
+    let offset = Vector3::new(0.06, -0.05, -0.06).normalize() * START_OFFSET_M;
+    let axis = Unit::new_normalize(Vector3::new(0.3, -0.25, 1.0));
+    goal * Pose::from_parts(
+        Translation3::from(offset),
+        Rotation3::from_axis_angle(&axis, START_ROTATION_DEG.to_radians()),
+    )
+}
+
+/// Joint angles putting the camera at `base_from_camera` through `flange_from_camera`.
+fn joints_for_camera(
+    model: &Model,
+    base_from_camera: &Pose,
+    flange_from_camera: &Pose,
+    near: &JointVector,
+) -> anyhow::Result<JointVector> {
+    let flange = base_from_camera * flange_from_camera.inverse();
+    model
+        .ik_nearest(&flange, near)
+        .map(|s| s.q)
+        .map_err(|e| anyhow::anyhow!("the camera cannot reach {flange:?}: {e}"))
+}
+
+/// An elbow-up posture over the table, for the IK's branch.
+fn over_the_table() -> JointVector {
+    JointVector::new(0.4, 0.8, 3.0, 0.0, 0.6, 0.0)
+}
+
+fn sighting(o: &Observation) -> Sighting {
+    Sighting {
+        frame: o.frame,
+        stamp_s: o.stamp_s,
+        corners_px: o.detection.map(|d| d.corners_px),
+        camera_from_tag: o.pose.map(|p| p.camera_from_tag),
+    }
+}
+
+/// The hand-eye calibration: stations around the goal, each held still for a frame.
+fn hand_eye(
+    bench: &mut VisionBench,
+    goal: &Pose,
+    nominal_mount: &Pose,
+) -> anyhow::Result<(Pose, HandEyeMetrics, Vec<(f64, f64)>)> {
+    let tag_centre = bench.scene.tags[0].base_from_tag.translation.vector;
+    let mut stations = Vec::new();
+    let mut near = bench.measured_q();
+    for k in 0..STATIONS {
+        // Around the tag's centre: tilted 12-26 deg towards ten directions, turned about the
+        // optical axis by up to 25 deg, nearer or farther.
+        let azimuth = k as f64 * std::f64::consts::TAU / STATIONS as f64;
+        let tilt = (12.0 + 14.0 * ((k * 7) % STATIONS) as f64 / STATIONS as f64).to_radians();
+        let yaw = (if k % 2 == 0 { 1.0 } else { -1.0 }) * (10.0 + 15.0 * (k % 3) as f64 / 2.0);
+        let distance_scale = 0.95 + 0.1 * ((k * 3) % 4) as f64 / 3.0;
+        let axis = Unit::new_normalize(Vector3::new(azimuth.cos(), azimuth.sin(), 0.0));
+        let about_tag = Pose::from_parts(Translation3::from(tag_centre), Rotation3::identity())
+            * Pose::from_parts(
+                Translation3::identity(),
+                Rotation3::from_axis_angle(&axis, tilt),
+            )
+            * Pose::from_parts(Translation3::from(-tag_centre), Rotation3::identity());
+        let mut camera = about_tag
+            * goal
+            * Pose::from_parts(
+                Translation3::identity(),
+                Rotation3::from_axis_angle(&Vector3::z_axis(), yaw.to_radians()),
+            );
+        // Nearer or farther along the optical axis.
+        let ahead = camera.rotation * Vector3::z();
+        camera.translation.vector -= ahead * GOAL_HEIGHT_M * (distance_scale - 1.0);
+        let q = joints_for_camera(&bench.model, &camera, nominal_mount, &near)?;
+        bench.move_to(q, 2.0)?;
+        bench.idle(0.3)?;
+        let o = bench.next_observation(1.0)?;
+        let Some(pose) = o.pose else {
+            continue;
+        };
+        let q_then = bench
+            .measured_q_at(o.stamp_s)
+            .context("the station's stamp is outside the history")?;
+        stations.push(HandEyeStation {
+            base_from_flange: bench.model.fk(&q_then),
+            camera_from_tag: pose.camera_from_tag,
+        });
+        near = q;
+    }
+    let solution = solve_eye_in_hand(&stations)?;
+    let truth = *bench.camera.true_mount().pose();
+    let error = |p: &Pose| {
+        (
+            (p.translation.vector - truth.translation.vector).norm() * 1e3,
+            angle_between(&p.rotation, &truth.rotation).to_degrees(),
+        )
+    };
+    let (translation_error_mm, rotation_error_deg) = error(&solution.flange_from_camera);
+    let (nominal_translation_error_mm, nominal_rotation_error_deg) = error(nominal_mount);
+    let residuals = solution
+        .residuals
+        .stations
+        .iter()
+        .map(|s| (s.translation_mm, s.rotation_deg))
+        .collect();
+    Ok((
+        solution.flange_from_camera,
+        HandEyeMetrics {
+            translation_error_mm,
+            rotation_error_deg,
+            nominal_translation_error_mm,
+            nominal_rotation_error_deg,
+            stations: stations.len(),
+            rms_station_translation_mm: solution.residuals.rms_station_translation_mm,
+            rms_station_rotation_deg: solution.residuals.rms_station_rotation_deg,
+        },
+        residuals,
+    ))
+}
+
+/// What one servo run returns.
+struct RunOutcome {
+    metrics: ServoRunMetrics,
+    series: ServoSeries,
+    lag_after_1s: Vec<f64>,
+    estimated_speed_m_s: f64,
+}
+
+/// One servo run through the stream, until converged (or, tracking, for `duration_s`).
+fn servo_run(
+    bench: &mut VisionBench,
+    name: &str,
+    mut controller: VisualServoController,
+    duration_s: f64,
+) -> anyhow::Result<RunOutcome> {
+    let start = bench.now_s();
+    bench
+        .handle
+        .send(Command::StartStream)
+        .map_err(|_| anyhow::anyhow!("the loop's command queue is full"))?;
+    let goal_px = controller.goal_pixels();
+    let mut series = ServoSeries {
+        name: name.to_string(),
+        goal_px: goal_px.map(|p| [p.x, p.y]),
+        samples: Vec::new(),
+    };
+    let camera = bench.camera.spec().camera;
+    let mut converged_at = None;
+    let mut last_error = (f64::NAN, f64::NAN);
+    let mut path_length_m = 0.0;
+    let mut last_camera: Option<Vector3<f64>> = None;
+    let mut peak_speed: f64 = 0.0;
+    let mut latency_sum = 0.0;
+    let mut latency_n = 0u32;
+    let mut min_border: f64 = f64::INFINITY;
+    let mut lag_after_1s = Vec::new();
+    let mut stopped = false;
+    while bench.now_s() - start < duration_s {
+        let observation = bench.tick()?;
+        let now = bench.now_s();
+        let status = bench.servo.status();
+        for v in status.qd {
+            peak_speed = peak_speed.max(v.abs());
+        }
+        if let Some(flange) = bench.true_base_from_flange_at(now) {
+            let p = bench.camera.true_mount().base_from_camera(&flange).translation.vector;
+            if let Some(last) = last_camera {
+                path_length_m += (p - last).norm();
+            }
+            last_camera = Some(p);
+        }
+        if bench.state().is_fault() {
+            break;
+        }
+        let Some(o) = observation else {
+            if let Decision::Lost { .. } = controller.check_age(now, start) {
+                let _ = bench.handle.send(Command::Stop);
+                stopped = true;
+                break;
+            }
+            continue;
+        };
+        let q_then = bench
+            .measured_q_at(o.stamp_s)
+            .context("the frame's stamp is outside the history")?;
+        let flange_then = bench.model.fk(&q_then);
+        let flange_now = bench.model.fk(&bench.measured_q());
+        let step = controller.on_frame(&sighting(&o), &flange_then, &flange_now, now)?;
+        latency_sum += now - o.stamp_s;
+        latency_n += 1;
+        if let Some(d) = &o.detection {
+            for c in &d.corners_px {
+                let border = c
+                    .x
+                    .min(c.y)
+                    .min(camera.width as f64 - 1.0 - c.x)
+                    .min(camera.height as f64 - 1.0 - c.y);
+                min_border = min_border.min(border);
+            }
+        }
+        series.samples.push(ServoSample {
+            t_s: o.stamp_s - start,
+            corners_px: o.detection.map(|d| d.corners_px.map(|p| [p.x, p.y])),
+            mean_error_px: step.mean_error_px,
+            camera_twist: step.camera_twist.to_array(),
+        });
+        if step.mean_error_px.is_finite() {
+            last_error = (step.mean_error_px, step.max_error_px);
+            if o.stamp_s - start >= 1.0 {
+                lag_after_1s.push(step.mean_error_px);
+            }
+        }
+        match step.decision {
+            Decision::Stream(twist) => bench.handle.stream(twist.to_array()),
+            Decision::Keep => {}
+            Decision::Converged => {
+                converged_at = Some(now);
+                bench.handle.stream([0.0; 6]);
+                let _ = bench.handle.send(Command::Stop);
+                stopped = true;
+                break;
+            }
+            Decision::Lost { .. } => {
+                let _ = bench.handle.send(Command::Stop);
+                stopped = true;
+                break;
+            }
+        }
+    }
+    if !stopped {
+        let _ = bench.handle.send(Command::Stop);
+    }
+    // Let the stop finish and the arm settle before the truth is read.
+    let _ = bench.run_until_holding(3.0);
+    bench.idle(0.2)?;
+    let end = bench.now_s();
+    let flange = bench
+        .true_base_from_flange_at(end)
+        .context("the end is outside the history")?;
+    let camera_true = bench.camera.true_mount().base_from_camera(&flange);
+    let tag = bench.scene.tags[0].base_from_tag_at(end);
+    let camera_from_tag = camera_true.inverse() * tag;
+    let desired = desired_camera_from_tag();
+    // The camera's pose error, expressed as where the camera is against where it should be
+    // relative to the tag.
+    let actual_tag_from_camera = camera_from_tag.inverse();
+    let desired_tag_from_camera = desired.inverse();
+    let final_position_error_mm = (actual_tag_from_camera.translation.vector
+        - desired_tag_from_camera.translation.vector)
+        .norm()
+        * 1e3;
+    let final_rotation_error_deg =
+        angle_between(&camera_from_tag.rotation, &desired.rotation).to_degrees();
+    // The convergence time: the start of the last stretch under the threshold.
+    let threshold = controller.settings().threshold_px;
+    let mut convergence_s = None;
+    if converged_at.is_some() {
+        for s in series.samples.iter().rev() {
+            if s.mean_error_px.is_finite() && s.mean_error_px < threshold {
+                convergence_s = Some(s.t_s);
+            } else {
+                break;
+            }
+        }
+    }
+    Ok(RunOutcome {
+        metrics: ServoRunMetrics {
+            converged: converged_at.is_some(),
+            convergence_s,
+            final_corner_error_px: last_error.0,
+            max_corner_error_px: last_error.1,
+            final_position_error_mm,
+            final_rotation_error_deg,
+            path_length_m,
+            peak_joint_speed_rad_s: peak_speed,
+            frames_used: controller.frames_used,
+            frames_dropped: controller.frames_dropped,
+            detection_latency_s: if latency_n > 0 {
+                latency_sum / latency_n as f64
+            } else {
+                f64::NAN
+            },
+            min_border_distance_px: min_border,
+            final_state: bench.state().name().to_string(),
+        },
+        series,
+        lag_after_1s,
+        estimated_speed_m_s: controller.target_velocity_m_s().norm(),
+    })
+}
+
+/// Runs the scenario; writes its logs into `options.out/visual-servo/`.
+pub fn run(options: &ExperimentOptions) -> anyhow::Result<VisualServoRun> {
+    let dir = options.out.join("visual-servo");
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let model = Model::puma560();
+    let scene = VisualScene::default_table();
+    let spec = CameraSpec::hand(options.seed);
+    let nominal_mount = *spec.mount.pose();
+    let goal = goal_camera_pose(&scene);
+    let q_goal = joints_for_camera(&model, &goal, &nominal_mount, &over_the_table())?;
+    // Power-on with the camera some 0.15 m above its goal: the calibration's search turns
+    // the joints by up to a motor revolution each.
+    let power_on_camera = Pose::from_parts(
+        Translation3::new(0.0, 0.0, 0.15),
+        Rotation3::identity(),
+    ) * goal;
+    let power_on = joints_for_camera(&model, &power_on_camera, &nominal_mount, &q_goal)?;
+    let arm = arm_setup::simulated_arm(
+        &options.plant,
+        puma_sim::SimOptions {
+            pacing: Pacing::AsFastAsPossible,
+            initial_q: Some(power_on),
+            ..options.sim_options()
+        },
+    )?;
+    let config = ServoConfig {
+        rate_hz: 1000.0,
+        log: LogFiles::in_dir(&dir),
+        ..ServoConfig::default()
+    };
+    let controller = AnyController::by_name("ct-full").map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut servo = ServoLoop::new(arm, model.clone(), &arm_setup::loop_io(&model)?, controller, config)
+        .context("starting the loop")?;
+    servo
+        .calibrate(CalibrationOptions::default())
+        .map_err(|e| anyhow::anyhow!("calibration: {e}"))?;
+    anyhow::ensure!(
+        servo.state() == ServoState::Holding,
+        "calibration left the loop {}",
+        servo.state().name()
+    );
+    let camera = SimulatedCamera::new(spec)?;
+    let mut bench = VisionBench::new(servo, camera, scene)?;
+    bench.idle(0.1)?;
+
+    let (flange_from_camera, hand_eye_metrics, hand_eye_residuals) =
+        hand_eye(&mut bench, &goal, &nominal_mount)?;
+    let nominal_camera = bench.camera.spec().camera;
+    let start = start_camera_pose(&goal);
+    let q_start = joints_for_camera(&bench.model, &start, &flange_from_camera, &q_goal)?;
+    let mut runs = Vec::new();
+    for (name, law) in [
+        ("ibvs", VisualLaw::Ibvs(InteractionChoice::Mean)),
+        ("pbvs", VisualLaw::Pbvs(PbvsFormulation::CameraStraightLine)),
+    ] {
+        bench.move_to(q_start, 2.5)?;
+        bench.idle(0.3)?;
+        let controller = VisualServoController::new(
+            nominal_camera,
+            &bench.tag,
+            desired_camera_from_tag(),
+            law,
+            flange_from_camera,
+            VisualServoSettings::default(),
+        )?;
+        runs.push(servo_run(&mut bench, name, controller, SERVO_TIMEOUT_S)?);
+    }
+    // Tracking: from the goal, the tag moving along the base's y at 20 mm/s.
+    let q_track = joints_for_camera(&bench.model, &goal, &flange_from_camera, &q_goal)?;
+    bench.move_to(q_track, 2.0)?;
+    bench.idle(0.3)?;
+    let now = bench.now_s();
+    bench.scene.tags[0].motion = TargetMotion::Line {
+        direction: [0.0, -1.0, 0.0],
+        speed_m_s: TRACKING_SPEED_M_S,
+        length_m: 0.3,
+    };
+    bench.scene.tags[0].motion_from_s = now;
+    let controller = VisualServoController::new(
+        nominal_camera,
+        &bench.tag,
+        desired_camera_from_tag(),
+        VisualLaw::Ibvs(InteractionChoice::Mean),
+        flange_from_camera,
+        VisualServoSettings {
+            stop_when_converged: false,
+            follow_target_motion: true,
+            ..VisualServoSettings::default()
+        },
+    )?;
+    let tracking = servo_run(&mut bench, "tracking", controller, TRACKING_S)?;
+    let lag = &tracking.lag_after_1s;
+    let rms_lag_px = if lag.is_empty() {
+        f64::NAN
+    } else {
+        (lag.iter().map(|e| e * e).sum::<f64>() / lag.len() as f64).sqrt()
+    };
+    let max_lag_px = lag.iter().copied().fold(f64::NAN, f64::max);
+    bench.finish().context("closing the tick log")?;
+    let pbvs = runs.pop().expect("two runs");
+    let ibvs = runs.pop().expect("two runs");
+    Ok(VisualServoRun {
+        metrics: VisualServoMetrics {
+            scenario: "visual-servo".into(),
+            ibvs: ibvs.metrics,
+            pbvs: pbvs.metrics,
+            tracking: TrackingMetrics {
+                rms_lag_px,
+                max_lag_px,
+                target_speed_m_s: TRACKING_SPEED_M_S,
+                estimated_speed_m_s: tracking.estimated_speed_m_s,
+            },
+            hand_eye: hand_eye_metrics,
+        },
+        series: vec![ibvs.series, pbvs.series, tracking.series],
+        hand_eye_residuals,
+    })
+}
+
+/// Writes the series as JSON next to the logs (the figures' data).
+pub fn write_series(dir: &Path, run: &VisualServoRun) -> anyhow::Result<()> {
+    let path = dir.join("visual-servo").join("series.json");
+    let text = serde_json::to_string(&run.series)?;
+    std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))
+}
