@@ -65,6 +65,8 @@ use crate::VisionError;
 use puma_model::rotation::{angle_between, rotation_angle, rotation_vector};
 use puma_model::Pose;
 
+pub mod refine;
+
 /// The fewest stations the solver takes: two give one motion, whose axis leaves the rotation
 /// about it undetermined; three give three motions about (in general) distinct axes.
 pub const MIN_STATIONS: usize = 3;

@@ -45,6 +45,9 @@ pub mod visual_servo;
 pub use camera::{Distortion, PinholeCamera};
 #[cfg(feature = "detector")]
 pub use detect::{TagDetection, TagDetector};
+pub use hand_eye::refine::{
+    refine_eye_in_hand, CornerStation, RefineOptions, RefineStd, RefineStop, RefinedHandEye,
+};
 pub use hand_eye::{
     solve_eye_in_hand, solve_eye_to_hand, EyeToHandSolution, HandEyeResiduals, HandEyeSolution,
     HandEyeStation, PairResidual, StationResidual,
