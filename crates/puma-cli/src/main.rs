@@ -69,6 +69,8 @@ enum Scenario {
     Paper,
     /// Force control on the pad and the hard table.
     Force,
+    /// Vision: hand-eye calibration, IBVS and PBVS, tracking a moving tag.
+    VisualServo,
 }
 
 #[derive(Subcommand, Debug)]
@@ -367,6 +369,27 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 progress: !json && io::stderr().is_terminal(),
             };
             let started = std::time::Instant::now();
+            if scenario == Scenario::VisualServo {
+                let run = puma_experiment::visual::run(&options)?;
+                let files = puma_experiment::visual::write_files(&options.out, &run)?;
+                if json {
+                    println!("{}", serde_json::to_string(&run.metrics)?);
+                } else {
+                    print!("{}", puma_experiment::visual::markdown(&run.metrics));
+                    println!(
+                        "\n{} files in {} ({:.1} s)",
+                        files.len(),
+                        options.out.display(),
+                        started.elapsed().as_secs_f64()
+                    );
+                }
+                let m = &run.metrics;
+                if !(m.ibvs.converged && m.pbvs.converged) {
+                    eprintln!("puma experiment: a visual-servo run did not converge");
+                    return Ok(ExitCode::from(1));
+                }
+                return Ok(ExitCode::SUCCESS);
+            }
             if scenario == Scenario::Force {
                 let (metrics, files) = puma_experiment::force::run(&model, &options)?;
                 if json {

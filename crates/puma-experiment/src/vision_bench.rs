@@ -36,7 +36,7 @@ pub struct Observation {
     pub delivered_s: f64,
     /// The tag seen (the one the scene places first), if it was.
     pub detection: Option<TagDetection>,
-    /// Its pose from the corners through the nominal intrinsics.
+    /// Its pose from the corners through the intrinsics believed (nominal until calibrated).
     pub pose: Option<TagPose>,
     /// The truth: the tag's frame in the true camera frame at the stamp.
     pub true_camera_from_tag: Pose,
@@ -92,6 +92,8 @@ pub struct VisionBench {
     /// The first tag of the scene, the one the controllers servo on.
     pub tag: AprilTag,
     detector: TagDetector,
+    /// The intrinsics the poses are estimated with: the nominal ones until a calibration.
+    intrinsics: puma_vision::PinholeCamera,
     truth: History,
     measured: History,
     next_frame: u64,
@@ -139,8 +141,8 @@ impl VisionBench {
             .take_handle()
             .context("the loop's command handle was taken")?;
         let model = servo.model().clone();
-        let spec = camera.spec();
-        let detector = TagDetector::new(spec.camera.width, spec.camera.height)?;
+        let intrinsics = camera.spec().camera;
+        let detector = TagDetector::new(intrinsics.width, intrinsics.height)?;
         Ok(Self {
             servo,
             handle,
@@ -149,6 +151,7 @@ impl VisionBench {
             scene,
             tag,
             detector,
+            intrinsics,
             truth: History::default(),
             measured: History::default(),
             next_frame: 0,
@@ -220,12 +223,10 @@ impl VisionBench {
         let frame = self.in_flight.pop_front().expect("checked");
         let frame = match self.camera_fault {
             Some(CameraFault::Drop { from_s }) if t >= from_s => return Ok(None),
-            Some(CameraFault::Freeze { from_s }) if t >= from_s => {
-                match &self.last_delivered {
-                    Some(last) => last.clone(),
-                    None => frame,
-                }
-            }
+            Some(CameraFault::Freeze { from_s }) if t >= from_s => match &self.last_delivered {
+                Some(last) => last.clone(),
+                None => frame,
+            },
             _ => frame,
         };
         let observation = self.observe(&frame, t)?;
@@ -233,14 +234,18 @@ impl VisionBench {
         Ok(Some(observation))
     }
 
-    /// Detects the tag in `frame` and estimates its pose with the nominal intrinsics.
+    /// From now on, estimate the tag's pose with `camera` (a calibration's result).
+    pub fn set_intrinsics(&mut self, camera: puma_vision::PinholeCamera) {
+        self.intrinsics = camera;
+    }
+
+    /// Detects the tag in `frame` and estimates its pose with the intrinsics believed.
     fn observe(&mut self, frame: &Frame, delivered_s: f64) -> anyhow::Result<Observation> {
         let found = self.detector.detect(&frame.image)?;
         let detection = found.into_iter().find(|d| d.id == self.tag.id);
-        let nominal = self.camera.spec().camera;
         let pose = detection
             .as_ref()
-            .and_then(|d| estimate_tag_pose(&nominal, &self.tag, &d.corners_px).ok());
+            .and_then(|d| estimate_tag_pose(&self.intrinsics, &self.tag, &d.corners_px).ok());
         if detection.is_some() {
             self.frames_detected += 1;
         }

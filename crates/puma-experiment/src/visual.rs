@@ -10,7 +10,7 @@
 //! loop's stream (dead-man, shaping, supervisor). The figures are taken on the detector's
 //! corners (what the controller saw) and against the simulator's truth (what happened).
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context as _;
 use nalgebra::{Rotation3, Translation3, Unit, Vector3};
@@ -21,13 +21,13 @@ use puma_model::{JointVector, Model, Pose};
 use puma_servo::{Command, LogFiles, ServoConfig, ServoLoop, ServoState};
 use puma_sim::Pacing;
 use puma_vision::{
-    solve_eye_in_hand, CameraSpec, Decision, HandEyeStation, InteractionChoice, PbvsFormulation,
-    Sighting, SimulatedCamera, TargetMotion, VisualLaw, VisualScene, VisualServoController,
-    VisualServoSettings,
+    refine_eye_in_hand, solve_eye_in_hand, CameraSpec, CornerStation, Decision, HandEyeStation,
+    InteractionChoice, PbvsFormulation, PinholeCamera, RefineOptions, Sighting, SimulatedCamera,
+    TargetMotion, VisualLaw, VisualScene, VisualServoController, VisualServoSettings,
 };
 use serde::Serialize;
 
-use crate::experiment::ExperimentOptions;
+use crate::experiment::{write_metrics_json, ExperimentOptions};
 use crate::setup as arm_setup;
 use crate::vision_bench::{Observation, VisionBench};
 
@@ -93,10 +93,26 @@ pub struct TrackingMetrics {
 /// The hand-eye calibration's figures.
 #[derive(Debug, Clone, Serialize, PartialEq)]
 pub struct HandEyeMetrics {
-    /// The found transform's distance from the simulator's hidden one (mm).
+    /// The found transform's (Park and Martin's closed form, the one the controllers use)
+    /// distance from the simulator's hidden one (mm).
     pub translation_error_mm: f64,
     /// Its rotation from it (deg).
     pub rotation_error_deg: f64,
+    /// The bundle adjustment's (mount, tag and intrinsics refined against the corners)
+    /// distance from the hidden one (mm).
+    pub refined_translation_error_mm: f64,
+    /// Its rotation (deg).
+    pub refined_rotation_error_deg: f64,
+    /// The refined focal length's error against the true one (%, the bundle adjustment's).
+    pub focal_error_percent: f64,
+    /// The nominal focal length's (%).
+    pub nominal_focal_error_percent: f64,
+    /// The refined principal point's distance from the true one (px).
+    pub principal_point_error_px: f64,
+    /// The corners' RMS reprojection error after the refinement (px).
+    pub reprojection_rms_px: f64,
+    /// Before it, with the closed form and the nominal intrinsics (px).
+    pub nominal_reprojection_rms_px: f64,
     /// The nominal transform's distance from the hidden one (mm): what calibration removed.
     pub nominal_translation_error_mm: f64,
     /// The nominal's rotation from it (deg).
@@ -212,14 +228,24 @@ fn sighting(o: &Observation) -> Sighting {
     }
 }
 
+/// What the hand-eye calibration gives the servo runs: the mount and intrinsics to use, the
+/// figures, and each station's residual (mm, deg).
+struct HandEyeOutcome {
+    flange_from_camera: Pose,
+    camera: PinholeCamera,
+    metrics: HandEyeMetrics,
+    residuals: Vec<(f64, f64)>,
+}
+
 /// The hand-eye calibration: stations around the goal, each held still for a frame.
 fn hand_eye(
     bench: &mut VisionBench,
     goal: &Pose,
     nominal_mount: &Pose,
-) -> anyhow::Result<(Pose, HandEyeMetrics, Vec<(f64, f64)>)> {
+) -> anyhow::Result<HandEyeOutcome> {
     let tag_centre = bench.scene.tags[0].base_from_tag.translation.vector;
     let mut stations = Vec::new();
+    let mut corner_stations = Vec::new();
     let mut near = bench.measured_q();
     for k in 0..STATIONS {
         // Around the tag's centre: tilted 12-26 deg towards ten directions, turned about the
@@ -248,7 +274,7 @@ fn hand_eye(
         bench.move_to(q, 2.0)?;
         bench.idle(0.3)?;
         let o = bench.next_observation(1.0)?;
-        let Some(pose) = o.pose else {
+        let (Some(pose), Some(detection)) = (o.pose, o.detection) else {
             continue;
         };
         let q_then = bench
@@ -258,9 +284,25 @@ fn hand_eye(
             base_from_flange: bench.model.fk(&q_then),
             camera_from_tag: pose.camera_from_tag,
         });
+        corner_stations.push(CornerStation {
+            base_from_flange: bench.model.fk(&q_then),
+            corners_px: detection.corners_px,
+        });
         near = q;
     }
+    // Park and Martin's closed form from the PnP poses (through the nominal intrinsics), then
+    // everything refined against the corners themselves: the mount, the tag's place and the
+    // intrinsics (a 1 % focal error is a 1 % depth error in every PnP pose).
     let solution = solve_eye_in_hand(&stations)?;
+    let nominal_camera = bench.camera.spec().camera;
+    let refined = refine_eye_in_hand(
+        &nominal_camera,
+        &bench.tag,
+        &corner_stations,
+        &solution.flange_from_camera,
+        &solution.base_from_tag,
+        RefineOptions::default(),
+    )?;
     let truth = *bench.camera.true_mount().pose();
     let error = |p: &Pose| {
         (
@@ -269,26 +311,41 @@ fn hand_eye(
         )
     };
     let (translation_error_mm, rotation_error_deg) = error(&solution.flange_from_camera);
+    let (refined_translation_error_mm, refined_rotation_error_deg) =
+        error(&refined.flange_from_camera);
     let (nominal_translation_error_mm, nominal_rotation_error_deg) = error(nominal_mount);
+    let true_camera = bench.camera.true_camera();
     let residuals = solution
         .residuals
         .stations
         .iter()
         .map(|s| (s.translation_mm, s.rotation_deg))
         .collect();
-    Ok((
-        solution.flange_from_camera,
-        HandEyeMetrics {
+    // What the controllers use: the closed form and the nominal intrinsics. The refinement's
+    // figures are reported beside them: with one 80 mm tag and these ten stations it does not
+    // yet determine the intrinsics better than the data sheet (see the README).
+    Ok(HandEyeOutcome {
+        flange_from_camera: solution.flange_from_camera,
+        camera: nominal_camera,
+        metrics: HandEyeMetrics {
             translation_error_mm,
             rotation_error_deg,
+            refined_translation_error_mm,
+            refined_rotation_error_deg,
             nominal_translation_error_mm,
             nominal_rotation_error_deg,
+            focal_error_percent: (refined.camera.fx / true_camera.fx - 1.0) * 100.0,
+            nominal_focal_error_percent: (nominal_camera.fx / true_camera.fx - 1.0) * 100.0,
+            principal_point_error_px: (refined.camera.cx - true_camera.cx)
+                .hypot(refined.camera.cy - true_camera.cy),
             stations: stations.len(),
             rms_station_translation_mm: solution.residuals.rms_station_translation_mm,
             rms_station_rotation_deg: solution.residuals.rms_station_rotation_deg,
+            reprojection_rms_px: refined.rms_px,
+            nominal_reprojection_rms_px: refined.initial_rms_px,
         },
         residuals,
-    ))
+    })
 }
 
 /// What one servo run returns.
@@ -336,7 +393,12 @@ fn servo_run(
             peak_speed = peak_speed.max(v.abs());
         }
         if let Some(flange) = bench.true_base_from_flange_at(now) {
-            let p = bench.camera.true_mount().base_from_camera(&flange).translation.vector;
+            let p = bench
+                .camera
+                .true_mount()
+                .base_from_camera(&flange)
+                .translation
+                .vector;
             if let Some(last) = last_camera {
                 path_length_m += (p - last).norm();
             }
@@ -363,11 +425,10 @@ fn servo_run(
         latency_n += 1;
         if let Some(d) = &o.detection {
             for c in &d.corners_px {
-                let border = c
-                    .x
-                    .min(c.y)
-                    .min(camera.width as f64 - 1.0 - c.x)
-                    .min(camera.height as f64 - 1.0 - c.y);
+                let border =
+                    c.x.min(c.y)
+                        .min(camera.width as f64 - 1.0 - c.x)
+                        .min(camera.height as f64 - 1.0 - c.y);
                 min_border = min_border.min(border);
             }
         }
@@ -474,10 +535,8 @@ pub fn run(options: &ExperimentOptions) -> anyhow::Result<VisualServoRun> {
     let q_goal = joints_for_camera(&model, &goal, &nominal_mount, &over_the_table())?;
     // Power-on with the camera some 0.15 m above its goal: the calibration's search turns
     // the joints by up to a motor revolution each.
-    let power_on_camera = Pose::from_parts(
-        Translation3::new(0.0, 0.0, 0.15),
-        Rotation3::identity(),
-    ) * goal;
+    let power_on_camera =
+        Pose::from_parts(Translation3::new(0.0, 0.0, 0.15), Rotation3::identity()) * goal;
     let power_on = joints_for_camera(&model, &power_on_camera, &nominal_mount, &q_goal)?;
     let arm = arm_setup::simulated_arm(
         &options.plant,
@@ -493,8 +552,14 @@ pub fn run(options: &ExperimentOptions) -> anyhow::Result<VisualServoRun> {
         ..ServoConfig::default()
     };
     let controller = AnyController::by_name("ct-full").map_err(|e| anyhow::anyhow!("{e}"))?;
-    let mut servo = ServoLoop::new(arm, model.clone(), &arm_setup::loop_io(&model)?, controller, config)
-        .context("starting the loop")?;
+    let mut servo = ServoLoop::new(
+        arm,
+        model.clone(),
+        &arm_setup::loop_io(&model)?,
+        controller,
+        config,
+    )
+    .context("starting the loop")?;
     servo
         .calibrate(CalibrationOptions::default())
         .map_err(|e| anyhow::anyhow!("calibration: {e}"))?;
@@ -507,9 +572,13 @@ pub fn run(options: &ExperimentOptions) -> anyhow::Result<VisualServoRun> {
     let mut bench = VisionBench::new(servo, camera, scene)?;
     bench.idle(0.1)?;
 
-    let (flange_from_camera, hand_eye_metrics, hand_eye_residuals) =
-        hand_eye(&mut bench, &goal, &nominal_mount)?;
-    let nominal_camera = bench.camera.spec().camera;
+    let HandEyeOutcome {
+        flange_from_camera,
+        camera: calibrated_camera,
+        metrics: hand_eye_metrics,
+        residuals: hand_eye_residuals,
+    } = hand_eye(&mut bench, &goal, &nominal_mount)?;
+    bench.set_intrinsics(calibrated_camera);
     let start = start_camera_pose(&goal);
     let q_start = joints_for_camera(&bench.model, &start, &flange_from_camera, &q_goal)?;
     let mut runs = Vec::new();
@@ -520,7 +589,7 @@ pub fn run(options: &ExperimentOptions) -> anyhow::Result<VisualServoRun> {
         bench.move_to(q_start, 2.5)?;
         bench.idle(0.3)?;
         let controller = VisualServoController::new(
-            nominal_camera,
+            calibrated_camera,
             &bench.tag,
             desired_camera_from_tag(),
             law,
@@ -541,7 +610,7 @@ pub fn run(options: &ExperimentOptions) -> anyhow::Result<VisualServoRun> {
     };
     bench.scene.tags[0].motion_from_s = now;
     let controller = VisualServoController::new(
-        nominal_camera,
+        calibrated_camera,
         &bench.tag,
         desired_camera_from_tag(),
         VisualLaw::Ibvs(InteractionChoice::Mean),
@@ -581,9 +650,74 @@ pub fn run(options: &ExperimentOptions) -> anyhow::Result<VisualServoRun> {
     })
 }
 
-/// Writes the series as JSON next to the logs (the figures' data).
-pub fn write_series(dir: &Path, run: &VisualServoRun) -> anyhow::Result<()> {
-    let path = dir.join("visual-servo").join("series.json");
-    let text = serde_json::to_string(&run.series)?;
-    std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))
+/// Writes the scenario's files into `out`: `metrics.json` (under `scenarios.visual-servo`,
+/// merged with the other scenarios'), `visual-servo.md` and `visual-servo/series.json` (every
+/// frame's corners, error and commanded twist of the three runs, and the hand-eye stations'
+/// residuals). Returns the paths.
+pub fn write_files(out: &Path, run: &VisualServoRun) -> anyhow::Result<Vec<PathBuf>> {
+    let mut files = Vec::new();
+    let value = serde_json::to_value(&run.metrics)?;
+    files.push(write_metrics_json(
+        out,
+        &serde_json::json!({ "scenarios": { "visual-servo": value } }),
+    )?);
+    let md = out.join("visual-servo.md");
+    std::fs::write(&md, markdown(&run.metrics))
+        .with_context(|| format!("writing {}", md.display()))?;
+    files.push(md);
+    let path = out.join("visual-servo").join("series.json");
+    let series = serde_json::json!({
+        "runs": run.series,
+        "hand_eye_station_residuals": run
+            .hand_eye_residuals
+            .iter()
+            .map(|(t, r)| serde_json::json!({"translation_mm": t, "rotation_deg": r}))
+            .collect::<Vec<_>>(),
+    });
+    std::fs::write(&path, serde_json::to_string(&series)?)
+        .with_context(|| format!("writing {}", path.display()))?;
+    files.push(path);
+    Ok(files)
+}
+
+fn cell(v: Option<f64>, digits: usize) -> String {
+    v.map_or("-".into(), |v| format!("{v:.digits$}"))
+}
+
+/// The scenario's figures as a Markdown table, next to the targets.
+pub fn markdown(m: &VisualServoMetrics) -> String {
+    let mut s = String::from(
+        "| run | converged | convergence (s) | final / max corner error (px) | pose error vs truth (mm, deg) | frames used / dropped |\n|---|---|---|---|---|---|\n",
+    );
+    for (name, r) in [("IBVS", &m.ibvs), ("PBVS", &m.pbvs)] {
+        s += &format!(
+            "| {name} | {} | {} | {:.2} / {:.2} | {:.2}, {:.3} | {} / {} |\n",
+            r.converged,
+            cell(r.convergence_s, 2),
+            r.final_corner_error_px,
+            r.max_corner_error_px,
+            r.final_position_error_mm,
+            r.final_rotation_error_deg,
+            r.frames_used,
+            r.frames_dropped
+        );
+    }
+    s += &format!(
+        "\nTracking at {:.0} mm/s: RMS corner lag {:.2} px, max {:.2} px (target: RMS < 5 px after the first second).\n",
+        m.tracking.target_speed_m_s * 1e3,
+        m.tracking.rms_lag_px,
+        m.tracking.max_lag_px
+    );
+    let h = &m.hand_eye;
+    s += &format!(
+        "Hand-eye ({} stations): {:.2} mm, {:.3} deg from the hidden mount (nominal: {:.2} mm, {:.3} deg; target <= 1 mm, 0.5 deg); refined with the intrinsics: {:.2} mm, {:.3} deg.\n",
+        h.stations,
+        h.translation_error_mm,
+        h.rotation_error_deg,
+        h.nominal_translation_error_mm,
+        h.nominal_rotation_error_deg,
+        h.refined_translation_error_mm,
+        h.refined_rotation_error_deg
+    );
+    s
 }

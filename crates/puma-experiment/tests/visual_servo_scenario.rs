@@ -16,7 +16,10 @@ fn hand_eye_then_ibvs_and_pbvs_converge_and_tracking_follows() {
     for (name, r) in [("ibvs", &m.ibvs), ("pbvs", &m.pbvs)] {
         assert!(r.converged, "{name}: {r:?}");
         assert!(r.final_corner_error_px < 1.0, "{name}: {r:?}");
-        assert!(r.min_border_distance_px > 0.0, "{name}: a corner left the image");
+        assert!(
+            r.min_border_distance_px > 0.0,
+            "{name}: a corner left the image"
+        );
     }
     assert!(m.tracking.rms_lag_px.is_finite());
     let _ = std::fs::remove_dir_all(out);

@@ -149,7 +149,7 @@ impl Renderer {
         let light = |k: usize| 1.0 - vignetting * (1.0 - self.cos4[k]);
         radiance.extend((0..w * h).map(|k| shading.background as f32 * light(k)));
         let instants = instants.max(1);
-        if views.is_empty() || views.len() % instants != 0 {
+        if views.is_empty() || !views.len().is_multiple_of(instants) {
             return;
         }
         let per_instant = views.len() / instants;

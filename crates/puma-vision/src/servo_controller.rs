@@ -66,12 +66,12 @@ pub struct VisualServoSettings {
 }
 
 impl Default for VisualServoSettings {
-    /// Gain 1.5 /s (C&H's examples use 0.1-2 at video rate), at most 0.15 m/s and 0.6 rad/s,
+    /// Gain 2 /s (C&H's examples use 0.1-2 at video rate), at most 0.15 m/s and 0.6 rad/s,
     /// converged under 1 px for 0.5 s, data at most 100 ms old, latency compensated, the tool
     /// point at the flange.
     fn default() -> Self {
         Self {
-            gain_per_s: 1.5,
+            gain_per_s: 2.0,
             max_linear_m_s: 0.15,
             max_angular_rad_s: 0.6,
             threshold_px: 1.0,
@@ -172,7 +172,10 @@ impl VisualServoController {
             ("threshold_px", settings.threshold_px),
             ("settle_s", settings.settle_s),
             ("max_data_age_s", settings.max_data_age_s),
-            ("target_velocity_filter_s", settings.target_velocity_filter_s),
+            (
+                "target_velocity_filter_s",
+                settings.target_velocity_filter_s,
+            ),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(VisionError::Invalid {
@@ -307,7 +310,11 @@ impl VisualServoController {
         let mut camera_twist = match self.law {
             VisualLaw::Ibvs(choice) => {
                 let current = if self.settings.compensate_latency {
-                    IbvsFeatures::from_pose(&self.camera, &self.tag_corners_m, &camera_now_from_tag)?
+                    IbvsFeatures::from_pose(
+                        &self.camera,
+                        &self.tag_corners_m,
+                        &camera_now_from_tag,
+                    )?
                 } else {
                     IbvsFeatures::from_pixels(
                         &self.camera,
