@@ -17,6 +17,7 @@ use puma_model::{ArmParams, Model};
 
 mod bench;
 mod calibrate_cmd;
+mod camera_node;
 mod log_cmd;
 mod model_cmd;
 mod plant_args;
@@ -371,7 +372,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             let started = std::time::Instant::now();
             if scenario == Scenario::VisualServo {
                 let run = puma_experiment::visual::run(&options)?;
-                let files = puma_experiment::visual::write_files(&options.out, &run)?;
+                let files =
+                    puma_experiment::visual::write_files(&options.out, &run, options.figures)?;
                 if json {
                     println!("{}", serde_json::to_string(&run.metrics)?);
                 } else {

@@ -81,6 +81,77 @@ pub struct ControlArgs {
     /// The world the tool can touch: `table` (default), `pad`, `empty` or a scene file.
     #[arg(long, value_name = "NAME|FILE", default_value = "table")]
     pub scene: String,
+    /// The simulated cameras this process runs, comma-separated: `hand` (eye-in-hand) and
+    /// `fixed` (eye-to-hand, seeing the tag on the table from power-on), or `none`.
+    #[arg(long, default_value = "hand,fixed")]
+    pub cameras: String,
+    /// How often each camera publishes its image for viewers (Hz; the detections go out at
+    /// the frame rate).
+    #[arg(long, default_value_t = 5.0)]
+    pub image_rate: f64,
+}
+
+/// The camera specs `--cameras` names, seeded from `--seed`.
+fn camera_specs(args: &ControlArgs) -> anyhow::Result<Vec<puma_vision::CameraSpec>> {
+    let mut specs = Vec::new();
+    for name in args
+        .cameras
+        .split(',')
+        .map(str::trim)
+        .filter(|n| !n.is_empty())
+    {
+        match name {
+            "none" => return Ok(Vec::new()),
+            "hand" => specs.push(puma_vision::CameraSpec::hand(args.seed)),
+            // Its own draw of the hidden truth.
+            "fixed" => specs.push(puma_vision::CameraSpec::fixed(args.seed.wrapping_add(1))),
+            other => anyhow::bail!("--cameras {other}: expected hand, fixed or none"),
+        }
+    }
+    Ok(specs)
+}
+
+/// The simulated cameras' node, if any camera is asked for.
+fn start_cameras(
+    session: &puma_net::zenoh::Session,
+    keys: &Keys,
+    plant: &ArmParams,
+    args: &ControlArgs,
+    truth: Option<rtrb::Consumer<puma_sim::TruthSample>>,
+) -> anyhow::Result<Option<crate::camera_node::CameraNode>> {
+    let specs = camera_specs(args)?;
+    let Some(truth) = truth.filter(|_| !specs.is_empty()) else {
+        return Ok(None);
+    };
+    if !(args.image_rate.is_finite() && (0.1..=30.0).contains(&args.image_rate)) {
+        anyhow::bail!(
+            "--image-rate {}: must be between 0.1 and 30 Hz",
+            args.image_rate
+        );
+    }
+    let rate = specs[0].rate_hz;
+    let image_every = (rate / args.image_rate).round().max(1.0) as u64;
+    // The plant's own kinematics: the cameras picture the real arm.
+    let plant_model = Model::from_params(plant.clone())
+        .map_err(|e| anyhow::anyhow!("the plant's kinematics: {e}"))?;
+    let node = crate::camera_node::CameraNode::spawn_simulated(
+        session,
+        keys,
+        specs,
+        puma_vision::VisualScene::default_table(),
+        plant_model,
+        truth,
+        image_every,
+    )?;
+    Ok(Some(node))
+}
+
+fn finish_cameras(cameras: Option<crate::camera_node::CameraNode>) -> anyhow::Result<()> {
+    if let Some(node) = cameras {
+        let summary = node.shutdown()?;
+        eprintln!("puma cameras: {}", serde_json::to_string(&summary)?);
+    }
+    Ok(())
 }
 
 fn stop_flag() -> anyhow::Result<Arc<AtomicBool>> {
@@ -142,11 +213,13 @@ fn with_tool(model: &Model, tool: Option<&puma_model::Tool>) -> Model {
     model
 }
 
+type TruthTap = Option<rtrb::Consumer<puma_sim::TruthSample>>;
+
 fn start_arm(
     model: &Model,
     plant: &ArmParams,
     args: &ControlArgs,
-) -> anyhow::Result<Arc<LocalArm>> {
+) -> anyhow::Result<(Arc<LocalArm>, TruthTap)> {
     if !(args.rate.is_finite() && (50.0..=20_000.0).contains(&args.rate)) {
         anyhow::bail!("--rate {}: must be between 50 and 20000 Hz", args.rate);
     }
@@ -163,7 +236,7 @@ fn start_arm(
     let tool = load_tool(args.tool.as_deref())?;
     let scene = puma_sim::Scene::load(&args.scene).map_err(|e| anyhow::anyhow!("--scene: {e}"))?;
     let model = &with_tool(model, tool.as_ref());
-    let arm = puma_experiment::setup::simulated_arm(
+    let mut arm = puma_experiment::setup::simulated_arm(
         plant,
         SimOptions {
             seed: args.seed,
@@ -174,6 +247,8 @@ fn start_arm(
             ..SimOptions::default()
         },
     )?;
+    let truth = (!camera_specs(args)?.is_empty())
+        .then(|| arm.tap_truth(crate::camera_node::TRUTH_TAP_CAPACITY));
     let config = ServoConfig {
         rate_hz: args.rate,
         realtime: true,
@@ -204,7 +279,7 @@ fn start_arm(
         },
     )
     .context("starting the servo thread")?;
-    Ok(Arc::new(LocalArm::new(thread, handle, status)))
+    Ok((Arc::new(LocalArm::new(thread, handle, status)), truth))
 }
 
 fn finish_control(control: ControlNode) -> anyhow::Result<()> {
@@ -232,9 +307,10 @@ pub fn serve(
 ) -> anyhow::Result<()> {
     let keys = Keys::new(&net.arm)?;
     let options = net_options(net, true);
-    let arm = start_arm(model, plant, control_args)?;
+    let (arm, truth) = start_arm(model, plant, control_args)?;
     let model = &with_tool(model, load_tool(control_args.tool.as_deref())?.as_ref());
     let session = open_session(&options)?;
+    let cameras = start_cameras(&session, &keys, plant, control_args, truth)?;
     // The task and planning nodes first: once the state is published, they answer.
     let planner = PlannerNode::start(&session, &keys, model.clone())?;
     let executor = TaskExecutor::spawn(Box::new(arm.clone()), model.clone())?;
@@ -255,6 +331,7 @@ pub fn serve(
     wait_for_stop(net)?;
     drop(tasks);
     drop(planner);
+    finish_cameras(cameras)?;
     finish_control(control)?;
     puma_net::close_session(session);
     Ok(())
@@ -268,8 +345,9 @@ pub fn control_node(
     control_args: &ControlArgs,
 ) -> anyhow::Result<()> {
     let keys = Keys::new(&net.arm)?;
-    let arm = start_arm(model, plant, control_args)?;
+    let (arm, truth) = start_arm(model, plant, control_args)?;
     let session = open_session(&net_options(net, true))?;
+    let cameras = start_cameras(&session, &keys, plant, control_args, truth)?;
     let control = ControlNode::start(&session, &keys, arm, control_args.state_rate)?;
     eprintln!(
         "puma node control: arm {} serving {}",
@@ -277,6 +355,7 @@ pub fn control_node(
         keys.control()
     );
     wait_for_stop(net)?;
+    finish_cameras(cameras)?;
     finish_control(control)?;
     puma_net::close_session(session);
     Ok(())

@@ -808,3 +808,172 @@ fn a_fault_during_a_waiting_move_is_answered_at_once_with_the_fault() {
         "the motion's figures run {duration} s from {start_t_s} s"
     );
 }
+
+/// `puma serve`'s simulated cameras on the network: the `fixed` camera sees the tag on the
+/// table from power-on; its detections arrive every frame in the documented form, stamped
+/// `frame / 30 s` on the arm's clock; its images arrive at a lower rate with the same frame
+/// numbers, decode as 640 x 480 grayscale PNG, and the same detector run on a decoded image
+/// finds exactly the corners its detections message carries. The `hand` camera publishes too.
+#[test]
+fn puma_serves_cameras_whose_images_and_detections_agree() {
+    let _h = harness();
+    let (endpoint, _server) = serve("puma serve with cameras", &[]);
+    let s = session(std::slice::from_ref(&endpoint), None);
+    let detections: Arc<Mutex<Vec<Value>>> = Arc::default();
+    let images: Arc<Mutex<Vec<Value>>> = Arc::default();
+    let hand: Arc<Mutex<Vec<Value>>> = Arc::default();
+    let mut subscribers = Vec::new();
+    for (key, store) in [
+        (
+            "puma/puma560/sensors/camera/fixed/detections",
+            detections.clone(),
+        ),
+        ("puma/puma560/sensors/camera/fixed/image", images.clone()),
+        ("puma/puma560/sensors/camera/hand/detections", hand.clone()),
+    ] {
+        subscribers.push(
+            s.declare_subscriber(key)
+                .callback(move |sample| {
+                    let text = sample.payload().try_to_string().unwrap().to_string();
+                    store
+                        .lock()
+                        .unwrap()
+                        .push(serde_json::from_str(&text).unwrap());
+                })
+                .wait()
+                .unwrap(),
+        );
+    }
+    // Wait for two images and the detections of their frames (a debug build renders and
+    // detects slower than the frame rate: the node falls behind, it never skips a frame).
+    let started = Instant::now();
+    loop {
+        let have_images = images.lock().unwrap().len() >= 2;
+        let last_image = images
+            .lock()
+            .unwrap()
+            .last()
+            .map(|i| i["frame"].as_u64().unwrap());
+        let covered = last_image.is_some_and(|f| {
+            detections
+                .lock()
+                .unwrap()
+                .iter()
+                .any(|d| d["frame"].as_u64() == Some(f))
+        });
+        if have_images && covered && !hand.lock().unwrap().is_empty() {
+            break;
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(240),
+            "{} detections, {} images, {} hand detections",
+            detections.lock().unwrap().len(),
+            images.lock().unwrap().len(),
+            hand.lock().unwrap().len()
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    drop(subscribers);
+    let detections = detections.lock().unwrap().clone();
+    let images = images.lock().unwrap().clone();
+    // Every frame, in order, stamped on the arm's clock at 30 Hz.
+    for pair in detections.windows(2) {
+        assert_eq!(
+            pair[1]["frame"].as_u64().unwrap(),
+            pair[0]["frame"].as_u64().unwrap() + 1,
+            "no frame skipped"
+        );
+    }
+    for d in &detections {
+        assert_eq!(d["version"], 1);
+        let frame = d["frame"].as_f64().unwrap();
+        assert!(
+            (d["stamp_s"].as_f64().unwrap() - frame / 30.0).abs() < 1e-9,
+            "{d}"
+        );
+        let tags = d["tags"].as_array().unwrap();
+        assert_eq!(tags.len(), 1, "the fixed camera sees the tag: {d}");
+        let tag = &tags[0];
+        assert_eq!(tag["id"], 0);
+        let corners = tag["corners_px"].as_array().unwrap();
+        assert_eq!(corners.len(), 4);
+        for c in corners {
+            let (u, v) = (c[0].as_f64().unwrap(), c[1].as_f64().unwrap());
+            assert!(
+                (0.0..640.0).contains(&u) && (0.0..480.0).contains(&v),
+                "{c}"
+            );
+        }
+        // About 0.6 m from its post.
+        let p: Vec<f64> = tag["pose_camera"]["position_m"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect();
+        let distance = (p[0] * p[0] + p[1] * p[1] + p[2] * p[2]).sqrt();
+        assert!((0.5..0.7).contains(&distance), "{distance} m");
+        let q = tag["pose_camera"]["quaternion_xyzw"].as_array().unwrap();
+        let norm: f64 = q.iter().map(|x| x.as_f64().unwrap().powi(2)).sum::<f64>();
+        assert!((norm - 1.0).abs() < 1e-9);
+        assert!(
+            tag["reprojection_error_px"].as_f64().unwrap() < 0.5,
+            "{tag}"
+        );
+    }
+    // The images: PNG of the frame whose detections carry the same number; the same
+    // detector on the decoded pixels finds the same corners.
+    use base64::Engine as _;
+    let mut detector = puma_vision::TagDetector::new(640, 480).unwrap();
+    let mut compared = 0;
+    for image in &images {
+        assert_eq!(image["version"], 1);
+        assert_eq!(image["encoding"], "png");
+        assert_eq!(
+            (image["width"].as_u64(), image["height"].as_u64()),
+            (Some(640), Some(480))
+        );
+        let Some(d) = detections.iter().find(|d| d["frame"] == image["frame"]) else {
+            continue;
+        };
+        assert_eq!(image["stamp_s"], d["stamp_s"]);
+        let bytes = base64::engine::general_purpose::STANDARD
+            .decode(image["data_base64"].as_str().unwrap())
+            .unwrap();
+        let decoder = png::Decoder::new(std::io::Cursor::new(bytes));
+        let mut reader = decoder.read_info().unwrap();
+        let mut pixels = vec![0; reader.output_buffer_size()];
+        let info = reader.next_frame(&mut pixels).unwrap();
+        assert_eq!((info.width, info.height), (640, 480));
+        assert_eq!(info.color_type, png::ColorType::Grayscale);
+        pixels.truncate(info.buffer_size());
+        let frame = puma_vision::GrayImage {
+            width: 640,
+            height: 480,
+            pixels,
+        };
+        let found = detector.detect(&frame).unwrap();
+        assert_eq!(found.len(), 1);
+        let published = d["tags"][0]["corners_px"].as_array().unwrap();
+        for (c, p) in found[0].corners_px.iter().zip(published) {
+            assert!((c.x - p[0].as_f64().unwrap()).abs() < 1e-9);
+            assert!((c.y - p[1].as_f64().unwrap()).abs() < 1e-9);
+        }
+        compared += 1;
+    }
+    assert!(compared >= 1, "no image paired with its detections");
+    // Images at 5 Hz: every sixth frame.
+    for image in &images {
+        assert_eq!(
+            image["frame"].as_u64().unwrap() % 6,
+            0,
+            "{}",
+            image["frame"]
+        );
+    }
+    // The hand camera's messages have the same form (the arm powered off, looking at nothing
+    // in particular: `tags` may be empty).
+    let hand = hand.lock().unwrap().clone();
+    assert_eq!(hand[0]["version"], 1);
+    assert!(hand[0]["tags"].is_array());
+}

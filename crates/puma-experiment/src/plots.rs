@@ -17,6 +17,9 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use puma_traj::knots::Interpolation;
 
+mod vision;
+pub use vision::write_visual_servo_figures;
+
 /// One controller's run of the experiment, sampled every servo tick; time from the start of
 /// the trajectory (s), angles in rad, torques in N m.
 pub struct Series {
@@ -233,6 +236,7 @@ fn build_force_figures(runs: &[ForceSeries], set_point_n: f64) -> Vec<Figure> {
                         caption: surface.clone(),
                         y_desc: y_desc.into(),
                         log_y: false,
+                        y_fixed: None,
                         lines,
                     }
                 })
@@ -241,6 +245,7 @@ fn build_force_figures(runs: &[ForceSeries], set_point_n: f64) -> Vec<Figure> {
     let mut figures = vec![
         Figure {
             stem: "force_normal".into(),
+            x_desc: "time (s)".into(),
             title: "Normal force: guarded approach, press, slide, hold, retract".into(),
             x_range: (0.0, end),
             knots: Vec::new(),
@@ -248,6 +253,7 @@ fn build_force_figures(runs: &[ForceSeries], set_point_n: f64) -> Vec<Figure> {
         },
         Figure {
             stem: "force_tangential_error".into(),
+            x_desc: "time (s)".into(),
             title: "Tool point error in the motion directions during the slide".into(),
             x_range: (0.0, end),
             knots: Vec::new(),
@@ -257,6 +263,7 @@ fn build_force_figures(runs: &[ForceSeries], set_point_n: f64) -> Vec<Figure> {
     for r in runs {
         figures.push(Figure {
             stem: format!("force_torque_{}", sanitize(&r.label.replace(", ", "_"))),
+            x_desc: "time (s)".into(),
             title: format!("Joint torques, {}", r.label),
             x_range: (0.0, end),
             knots: Vec::new(),
@@ -266,6 +273,7 @@ fn build_force_figures(runs: &[ForceSeries], set_point_n: f64) -> Vec<Figure> {
                     caption: format!("joints {}-{}", j0 + 1, j0 + 3),
                     y_desc: "torque (N m)".into(),
                     log_y: false,
+                    y_fixed: None,
                     lines: (j0..j0 + 3)
                         .map(|j| Line {
                             label: format!("joint {}", j + 1),
@@ -325,11 +333,15 @@ struct Panel {
     caption: String,
     y_desc: String,
     log_y: bool,
+    /// A fixed y range (bottom, top), which may run downwards (an image's rows); else the data's.
+    y_fixed: Option<(f64, f64)>,
     lines: Vec<Line>,
 }
 
 struct Figure {
     stem: String,
+    /// The x axis's description (time for every figure but the image plane's).
+    x_desc: String,
     title: String,
     x_range: (f64, f64),
     knots: Vec<f64>,
@@ -532,6 +544,7 @@ fn joint_figure(
             caption: format!("joints {}-{}", j0 + 1, j0 + 3),
             y_desc: y_desc.into(),
             log_y: false,
+            y_fixed: None,
             lines: (j0..j0 + 3)
                 .map(|j| Line {
                     label: format!("joint {}", j + 1),
@@ -544,6 +557,7 @@ fn joint_figure(
         .collect();
     Figure {
         stem,
+        x_desc: "time (s)".into(),
         title,
         x_range: time_range(&[s], knots),
         knots: knots.to_vec(),
@@ -597,6 +611,7 @@ fn overlay(
             caption: format!("joints {}-{}", j0 + 1, j0 + 3),
             y_desc: y_desc.into(),
             log_y,
+            y_fixed: None,
             lines: runs
                 .iter()
                 .enumerate()
@@ -621,6 +636,7 @@ fn overlay(
     let series: Vec<&Series> = runs.iter().map(|r| &r.series).collect();
     Figure {
         stem,
+        x_desc: "time (s)".into(),
         title,
         x_range: time_range(&series, knots),
         knots: knots.to_vec(),
@@ -776,7 +792,7 @@ fn render<DB: DrawingBackend>(
     for (panel, area) in fig.panels.iter().zip(rows) {
         let (aw, _) = area.dim_in_pixel();
         let (plot_area, legend_area) = area.split_horizontally(aw as i32 - legend_w);
-        let y = y_range(panel);
+        let y = panel.y_fixed.unwrap_or_else(|| y_range(panel));
         let mut builder = ChartBuilder::on(&plot_area);
         builder
             .caption(&panel.caption, (FONT, 20))
@@ -790,7 +806,7 @@ fn render<DB: DrawingBackend>(
             let mut chart = builder.build_cartesian_2d(x.0..x.1, (y.0..y.1).log_scale())?;
             chart
                 .configure_mesh()
-                .x_desc("time (s)")
+                .x_desc(fig.x_desc.as_str())
                 .y_desc(panel.y_desc.as_str())
                 .label_style((FONT, 16))
                 .axis_desc_style((FONT, 18))
@@ -807,7 +823,7 @@ fn render<DB: DrawingBackend>(
             let mut chart = builder.build_cartesian_2d(x.0..x.1, y.0..y.1)?;
             chart
                 .configure_mesh()
-                .x_desc("time (s)")
+                .x_desc(fig.x_desc.as_str())
                 .y_desc(panel.y_desc.as_str())
                 .label_style((FONT, 16))
                 .axis_desc_style((FONT, 18))

@@ -50,11 +50,22 @@ pub struct Observation {
 pub struct History(VecDeque<(f64, JointVector)>);
 
 impl History {
-    fn push(&mut self, t_s: f64, q: JointVector) {
+    /// Adds a sample (in time order) and forgets those older than a second before it.
+    pub fn push(&mut self, t_s: f64, q: JointVector) {
         self.0.push_back((t_s, q));
         while self.0.front().is_some_and(|(t, _)| *t < t_s - HISTORY_S) {
             self.0.pop_front();
         }
+    }
+
+    /// The oldest sample's time (s).
+    pub fn earliest_s(&self) -> Option<f64> {
+        self.0.front().map(|(t, _)| *t)
+    }
+
+    /// The newest sample's time (s).
+    pub fn latest_s(&self) -> Option<f64> {
+        self.0.back().map(|(t, _)| *t)
     }
 
     /// The joint angles at `t_s`, if the history covers it.

@@ -75,6 +75,15 @@ pub struct ServoRunMetrics {
     pub min_border_distance_px: f64,
     /// The loop's state at the end.
     pub final_state: String,
+    /// Why the run ended: `converged`, `target-lost`, `fault` or `time`.
+    pub ended: String,
+    /// When the target was declared lost (s from the start), if it was.
+    pub lost_at_s: Option<f64>,
+    /// The oldest data any streamed command was computed from (s, from its exposure).
+    pub max_data_age_s: f64,
+    /// How far the true camera moved from the moment the target was lost until it was at rest
+    /// (m).
+    pub travel_after_lost_m: Option<f64>,
 }
 
 /// Tracking's figures.
@@ -172,6 +181,10 @@ pub struct VisualServoRun {
     pub series: Vec<ServoSeries>,
     /// The hand-eye stations' residuals: per station, translation (mm) and rotation (deg).
     pub hand_eye_residuals: Vec<(f64, f64)>,
+    /// The camera's image width (px).
+    pub image_width_px: usize,
+    /// Its height (px).
+    pub image_height_px: usize,
 }
 
 /// The camera's goal pose in the base frame: `GOAL_HEIGHT_M` above the tag, looking down,
@@ -349,15 +362,20 @@ fn hand_eye(
 }
 
 /// What one servo run returns.
-struct RunOutcome {
-    metrics: ServoRunMetrics,
-    series: ServoSeries,
-    lag_after_1s: Vec<f64>,
-    estimated_speed_m_s: f64,
+pub struct RunOutcome {
+    /// Its figures.
+    pub metrics: ServoRunMetrics,
+    /// Its frames.
+    pub series: ServoSeries,
+    /// The mean corner errors after its first second (px).
+    pub lag_after_1s: Vec<f64>,
+    /// The target's estimated speed at the end (m/s).
+    pub estimated_speed_m_s: f64,
 }
 
-/// One servo run through the stream, until converged (or, tracking, for `duration_s`).
-fn servo_run(
+/// One servo run through the stream, until converged, the target lost, a fault, or
+/// `duration_s` (tracking runs that long).
+pub fn servo_run(
     bench: &mut VisionBench,
     name: &str,
     mut controller: VisualServoController,
@@ -385,6 +403,9 @@ fn servo_run(
     let mut min_border: f64 = f64::INFINITY;
     let mut lag_after_1s = Vec::new();
     let mut stopped = false;
+    let mut ended = "time";
+    let mut lost_at: Option<f64> = None;
+    let mut max_data_age_s: f64 = 0.0;
     while bench.now_s() - start < duration_s {
         let observation = bench.tick()?;
         let now = bench.now_s();
@@ -405,12 +426,15 @@ fn servo_run(
             last_camera = Some(p);
         }
         if bench.state().is_fault() {
+            ended = "fault";
             break;
         }
         let Some(o) = observation else {
             if let Decision::Lost { .. } = controller.check_age(now, start) {
                 let _ = bench.handle.send(Command::Stop);
                 stopped = true;
+                ended = "target-lost";
+                lost_at = Some(now);
                 break;
             }
             continue;
@@ -445,18 +469,24 @@ fn servo_run(
             }
         }
         match step.decision {
-            Decision::Stream(twist) => bench.handle.stream(twist.to_array()),
+            Decision::Stream(twist) => {
+                max_data_age_s = max_data_age_s.max(now - o.stamp_s);
+                bench.handle.stream(twist.to_array());
+            }
             Decision::Keep => {}
             Decision::Converged => {
                 converged_at = Some(now);
                 bench.handle.stream([0.0; 6]);
                 let _ = bench.handle.send(Command::Stop);
                 stopped = true;
+                ended = "converged";
                 break;
             }
             Decision::Lost { .. } => {
                 let _ = bench.handle.send(Command::Stop);
                 stopped = true;
+                ended = "target-lost";
+                lost_at = Some(now);
                 break;
             }
         }
@@ -465,9 +495,23 @@ fn servo_run(
         let _ = bench.handle.send(Command::Stop);
     }
     // Let the stop finish and the arm settle before the truth is read.
+    let camera_at = |bench: &VisionBench, t: f64| {
+        bench.true_base_from_flange_at(t).map(|f| {
+            bench
+                .camera
+                .true_mount()
+                .base_from_camera(&f)
+                .translation
+                .vector
+        })
+    };
+    let lost_from = lost_at.and_then(|t| camera_at(bench, t));
     let _ = bench.run_until_holding(3.0);
     bench.idle(0.2)?;
     let end = bench.now_s();
+    let travel_after_lost_m = lost_from
+        .zip(camera_at(bench, end))
+        .map(|(a, b)| (b - a).norm());
     let flange = bench
         .true_base_from_flange_at(end)
         .context("the end is outside the history")?;
@@ -516,6 +560,10 @@ fn servo_run(
             },
             min_border_distance_px: min_border,
             final_state: bench.state().name().to_string(),
+            ended: ended.to_string(),
+            lost_at_s: lost_at.map(|t| t - start),
+            max_data_age_s,
+            travel_after_lost_m,
         },
         series,
         lag_after_1s,
@@ -524,17 +572,29 @@ fn servo_run(
 }
 
 /// Runs the scenario; writes its logs into `options.out/visual-servo/`.
-pub fn run(options: &ExperimentOptions) -> anyhow::Result<VisualServoRun> {
-    let dir = options.out.join("visual-servo");
-    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+/// The arm powered on and calibrated with its hand camera and the default scene, on one clock.
+pub struct VisionSetup {
+    /// The bench.
+    pub bench: VisionBench,
+    /// The camera's goal pose in the base frame.
+    pub goal: Pose,
+    /// Joint angles reaching it through the nominal mount.
+    pub q_goal: JointVector,
+    /// The nominal mount (flange from camera).
+    pub nominal_mount: Pose,
+}
+
+/// Powers the simulated arm on with the camera some 0.15 m above its goal, calibrates it, and
+/// makes the bench; the tick log goes into `log_dir` when given.
+pub fn set_up(options: &ExperimentOptions, log_dir: Option<&Path>) -> anyhow::Result<VisionSetup> {
     let model = Model::puma560();
     let scene = VisualScene::default_table();
     let spec = CameraSpec::hand(options.seed);
     let nominal_mount = *spec.mount.pose();
     let goal = goal_camera_pose(&scene);
     let q_goal = joints_for_camera(&model, &goal, &nominal_mount, &over_the_table())?;
-    // Power-on with the camera some 0.15 m above its goal: the calibration's search turns
-    // the joints by up to a motor revolution each.
+    // The calibration's search turns the joints by up to a motor revolution each: it runs
+    // clear of the table.
     let power_on_camera =
         Pose::from_parts(Translation3::new(0.0, 0.0, 0.15), Rotation3::identity()) * goal;
     let power_on = joints_for_camera(&model, &power_on_camera, &nominal_mount, &q_goal)?;
@@ -548,7 +608,7 @@ pub fn run(options: &ExperimentOptions) -> anyhow::Result<VisualServoRun> {
     )?;
     let config = ServoConfig {
         rate_hz: 1000.0,
-        log: LogFiles::in_dir(&dir),
+        log: log_dir.map(LogFiles::in_dir).unwrap_or_default(),
         ..ServoConfig::default()
     };
     let controller = AnyController::by_name("ct-full").map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -571,6 +631,36 @@ pub fn run(options: &ExperimentOptions) -> anyhow::Result<VisualServoRun> {
     let camera = SimulatedCamera::new(spec)?;
     let mut bench = VisionBench::new(servo, camera, scene)?;
     bench.idle(0.1)?;
+    Ok(VisionSetup {
+        bench,
+        goal,
+        q_goal,
+        nominal_mount,
+    })
+}
+
+/// The joints of the offset start (0.1 m, 20 deg from the goal) through `flange_from_camera`.
+pub fn start_joints(setup: &VisionSetup, flange_from_camera: &Pose) -> anyhow::Result<JointVector> {
+    let start = start_camera_pose(&setup.goal);
+    joints_for_camera(
+        &setup.bench.model,
+        &start,
+        flange_from_camera,
+        &setup.q_goal,
+    )
+}
+
+/// Runs the scenario; writes its logs into `options.out/visual-servo/`.
+pub fn run(options: &ExperimentOptions) -> anyhow::Result<VisualServoRun> {
+    let dir = options.out.join("visual-servo");
+    std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
+    let setup = set_up(options, Some(&dir))?;
+    let VisionSetup {
+        mut bench,
+        goal,
+        q_goal,
+        nominal_mount,
+    } = setup;
 
     let HandEyeOutcome {
         flange_from_camera,
@@ -647,14 +737,21 @@ pub fn run(options: &ExperimentOptions) -> anyhow::Result<VisualServoRun> {
         },
         series: vec![ibvs.series, pbvs.series, tracking.series],
         hand_eye_residuals,
+        image_width_px: calibrated_camera.width,
+        image_height_px: calibrated_camera.height,
     })
 }
 
 /// Writes the scenario's files into `out`: `metrics.json` (under `scenarios.visual-servo`,
 /// merged with the other scenarios'), `visual-servo.md` and `visual-servo/series.json` (every
 /// frame's corners, error and commanded twist of the three runs, and the hand-eye stations'
-/// residuals). Returns the paths.
-pub fn write_files(out: &Path, run: &VisualServoRun) -> anyhow::Result<Vec<PathBuf>> {
+/// residuals), and with `figures` the figures (`vs_image_plane`, `vs_feature_error`,
+/// `vs_camera_velocity`, `vs_hand_eye_residuals`, PNG and SVG). Returns the paths.
+pub fn write_files(
+    out: &Path,
+    run: &VisualServoRun,
+    figures: bool,
+) -> anyhow::Result<Vec<PathBuf>> {
     let mut files = Vec::new();
     let value = serde_json::to_value(&run.metrics)?;
     files.push(write_metrics_json(
@@ -677,6 +774,15 @@ pub fn write_files(out: &Path, run: &VisualServoRun) -> anyhow::Result<Vec<PathB
     std::fs::write(&path, serde_json::to_string(&series)?)
         .with_context(|| format!("writing {}", path.display()))?;
     files.push(path);
+    if figures {
+        files.extend(crate::plots::write_visual_servo_figures(
+            out,
+            &run.series,
+            (run.image_width_px, run.image_height_px),
+            VisualServoSettings::default().threshold_px,
+            &run.hand_eye_residuals,
+        )?);
+    }
     Ok(files)
 }
 

@@ -22,5 +22,39 @@ fn hand_eye_then_ibvs_and_pbvs_converge_and_tracking_follows() {
         );
     }
     assert!(m.tracking.rms_lag_px.is_finite());
+    // The files: metrics.json under scenarios.visual-servo, the table, the series, the figures.
+    let files = visual::write_files(&out, &run, true).unwrap();
+    let metrics: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("metrics.json")).unwrap()).unwrap();
+    let object = &metrics["scenarios"]["visual-servo"];
+    for key in ["ibvs", "pbvs"] {
+        for field in [
+            "converged",
+            "convergence_s",
+            "final_corner_error_px",
+            "max_corner_error_px",
+            "final_position_error_mm",
+            "final_rotation_error_deg",
+        ] {
+            assert!(!object[key][field].is_null(), "{key}.{field}");
+        }
+    }
+    assert!(object["tracking"]["rms_lag_px"].is_number());
+    assert!(object["tracking"]["max_lag_px"].is_number());
+    assert!(object["hand_eye"]["translation_error_mm"].is_number());
+    assert!(object["hand_eye"]["rotation_error_deg"].is_number());
+    for stem in [
+        "vs_image_plane",
+        "vs_feature_error",
+        "vs_camera_velocity",
+        "vs_hand_eye_residuals",
+    ] {
+        let png = out.join(format!("{stem}.png"));
+        assert!(files.contains(&png), "{stem}");
+        assert!(
+            std::fs::metadata(&png).unwrap().len() > 10_000,
+            "{stem} is drawn"
+        );
+    }
     let _ = std::fs::remove_dir_all(out);
 }

@@ -48,6 +48,14 @@ impl Keys {
     pub fn heartbeat(&self) -> String {
         self.key("heartbeat")
     }
+    /// Camera `name`'s detections, one message a frame.
+    pub fn camera_detections(&self, name: &str) -> String {
+        self.key(&format!("sensors/camera/{name}/detections"))
+    }
+    /// Camera `name`'s images, for viewers.
+    pub fn camera_image(&self, name: &str) -> String {
+        self.key(&format!("sensors/camera/{name}/image"))
+    }
     /// Liveliness tokens of clients that want their tasks cancelled if they vanish.
     pub fn client(&self, id: &str) -> String {
         self.key(&format!("clients/{id}"))

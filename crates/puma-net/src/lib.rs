@@ -10,7 +10,9 @@
 //! * the **planning node** ([`PlannerNode`]): answers `puma/<arm>/task/plan`;
 //! * the **task node** ([`TaskNode`]): answers `puma/<arm>/task/<name>` for the other primitive
 //!   tasks, executing them through a link to the control node ([`RemoteArm`] across the
-//!   network, or the servo thread itself when in the same process).
+//!   network, or the servo thread itself when in the same process);
+//! * the **camera nodes**' messages ([`DetectionsMessage`], [`ImageMessage`]) on
+//!   `puma/<arm>/sensors/camera/<name>/detections` and `.../image`.
 //!
 //! Messages are JSON with a `"version"` field ([`puma_tasks::wire::API_VERSION`]); the README
 //! documents every field. Who may command is decided by Zenoh's own user/password
@@ -18,12 +20,14 @@
 
 #![deny(missing_docs)]
 
+mod camera;
 mod control;
 mod keys;
 mod remote;
 mod session;
 mod task;
 
+pub use camera::{CameraPose, DetectionsMessage, ImageMessage, TagSeen, CAMERA_API_VERSION};
 pub use control::{ControlNode, TeleopCommand, MAX_TELEOP_ANGULAR_RAD_S, MAX_TELEOP_LINEAR_M_S};
 pub use keys::Keys;
 pub use remote::RemoteArm;

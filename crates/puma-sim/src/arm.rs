@@ -157,6 +157,9 @@ pub struct SimulatedArm {
     wall_start: Instant,
     /// Stalls the plant waited through ([`Pacing::FollowsLoop`]), and their total length (ns).
     stalls_absorbed: u64,
+    /// Where the plant's true joint angles go after every step to the loop's deadline, for a
+    /// simulated sensor that must see the real arm (a camera); `None` unless asked for.
+    truth_tap: Option<rtrb::Producer<TruthSample>>,
     stall_absorbed_ns: u64,
     time_ns: u64,
     substep_ns: u64,
@@ -342,6 +345,7 @@ impl SimulatedArm {
             pacing: options.pacing,
             wall_start: Instant::now(),
             stalls_absorbed: 0,
+            truth_tap: None,
             stall_absorbed_ns: 0,
             time_ns: 0,
             substep_ns,
@@ -603,6 +607,23 @@ impl SimulatedArm {
         while self.time_ns < deadline_ns {
             self.substep();
         }
+        if let Some(tap) = &mut self.truth_tap {
+            // A full tap (its reader stalled) loses samples, never the loop's time.
+            let _ = tap.push(TruthSample {
+                t_s: self.time_ns as f64 * 1e-9,
+                q: self.plant.state().q.into(),
+            });
+        }
+    }
+
+    /// A tap on the plant's true joint angles: one sample each time the plant reaches the
+    /// loop's deadline (every tick), into a lock-free ring of `capacity` samples (a sample
+    /// that finds it full is lost). What a simulated camera needs to picture the real arm;
+    /// nothing the controllers may read. Replaces any earlier tap.
+    pub fn tap_truth(&mut self, capacity: usize) -> rtrb::Consumer<TruthSample> {
+        let (producer, consumer) = rtrb::RingBuffer::new(capacity.max(1));
+        self.truth_tap = Some(producer);
+        consumer
     }
 
     fn gaussian(&mut self) -> f64 {
@@ -662,6 +683,15 @@ impl ArmIo for SimulatedArm {
         self.brakes_released = outputs.brakes_released;
         Ok(())
     }
+}
+
+/// One sample of the plant's truth.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TruthSample {
+    /// The arm's time (s).
+    pub t_s: f64,
+    /// The true joint angles (rad).
+    pub q: [f64; N_JOINTS],
 }
 
 impl CycleClock for SimulatedArm {

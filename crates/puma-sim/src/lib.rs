@@ -36,7 +36,7 @@ pub mod plant;
 pub mod scene;
 pub mod wrench_sensor;
 
-pub use arm::{Pacing, SimBuildError, SimOptions, SimulatedArm};
+pub use arm::{Pacing, SimBuildError, SimOptions, SimulatedArm, TruthSample};
 pub use config::{PlantConfig, PlantConfigError};
 pub use faults::{FaultKind, FaultParseError, FaultSpec};
 pub use plant::{Drive, Plant, PlantState};
