@@ -148,7 +148,7 @@ pub fn run(model: &Model, plant: &ArmParams, effort: Effort) -> Vec<Timing> {
         what: "plant sub-step (friction, backlash, motors)",
         median_ns: sim_step_ns(plant, effort),
     });
-    let (render, detect) = vision_ns(effort);
+    let (render, detect, capture) = vision_ns(effort);
     out.push(Timing {
         key: "render_ns",
         what: "camera frame 640x480, one tag at 0.4 m",
@@ -159,14 +159,23 @@ pub fn run(model: &Model, plant: &ArmParams, effort: Effort) -> Vec<Timing> {
         what: "AprilTag detection in that frame",
         median_ns: detect,
     });
+    out.push(Timing {
+        key: "camera_frame_ns",
+        what: "the simulated hand camera's whole frame: render, vignetting, noise",
+        median_ns: capture,
+    });
     out
 }
 
 /// Rendering and detecting one frame of the nominal camera with a tag36h11 tag (80 mm) at
-/// 0.4 m, turned and tilted: median over frames (each a millisecond or more, so fewer calls
-/// than the model routines').
-fn vision_ns(effort: Effort) -> (f64, f64) {
-    use puma_vision::{AprilTag, GrayImage, PinholeCamera, Renderer, Shading, TagDetector};
+/// 0.4 m, turned and tilted, and the simulated hand camera's whole frame (render, vignetting,
+/// noise) looking down at the default tag from 0.4 m: medians over frames (each a millisecond
+/// or more, so fewer calls than the model routines').
+fn vision_ns(effort: Effort) -> (f64, f64, f64) {
+    use puma_vision::{
+        AprilTag, CameraSpec, GrayImage, PinholeCamera, Renderer, Shading, SimulatedCamera,
+        TagDetector, VisualScene,
+    };
     let frames = Effort {
         batches: effort.batches.min(21),
         calls_per_batch: (effort.calls_per_batch / 400).max(2),
@@ -177,7 +186,7 @@ fn vision_ns(effort: Effort) -> (f64, f64) {
         TagDetector::new(camera.width, camera.height),
         AprilTag::tag36h11(7, 0.08),
     ) else {
-        return (f64::NAN, f64::NAN);
+        return (f64::NAN, f64::NAN, f64::NAN);
     };
     let pose = puma_model::Pose::from_parts(
         nalgebra::Translation3::new(0.03, -0.02, 0.4),
@@ -191,7 +200,27 @@ fn vision_ns(effort: Effort) -> (f64, f64) {
     let detect = median_ns_per_call(frames, |_| {
         std::hint::black_box(detector.detect(&frame).map(|d| d.len()).unwrap_or(0));
     });
-    (render, detect)
+    let scene = VisualScene::default_table();
+    let Ok(mut camera) = SimulatedCamera::new(CameraSpec::hand(1)) else {
+        return (render, detect, f64::NAN);
+    };
+    let look_down = puma_model::Pose::from_parts(
+        nalgebra::Translation3::new(0.0, 0.0, 0.4),
+        nalgebra::Rotation3::identity(),
+    );
+    let flange =
+        scene.tags[0].base_from_tag * look_down.inverse() * camera.true_mount().pose().inverse();
+    let mut k = 0;
+    let capture = median_ns_per_call(frames, |_| {
+        k += 1;
+        std::hint::black_box(
+            camera
+                .capture(k, &scene, |_| Some(flange))
+                .map(|f| f.frame)
+                .ok(),
+        );
+    });
+    (render, detect, capture)
 }
 
 /// One whole servo tick on a calibrated simulated arm following a slow move: read the I/O,

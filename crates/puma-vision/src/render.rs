@@ -66,6 +66,8 @@ pub struct Renderer {
     centre_rays: Vec<Vector2<f64>>,
     /// `cos^4` of each pixel's angle off the optical axis.
     cos4: Vec<f32>,
+    /// [`Renderer::render`]'s light before quantisation, kept between frames.
+    scratch: std::cell::RefCell<Vec<f32>>,
 }
 
 /// Points projected along each edge of a tag's outer square to bound it in the image (the
@@ -101,6 +103,7 @@ impl Renderer {
             corner_rays,
             centre_rays,
             cos4,
+            scratch: std::cell::RefCell::new(Vec::new()),
         })
     }
 
@@ -118,7 +121,7 @@ impl Renderer {
         shading: &Shading,
         out: &mut GrayImage,
     ) {
-        let mut radiance = Vec::new();
+        let mut radiance = self.scratch.borrow_mut();
         let view = [TagView {
             tag,
             camera_from_tag: *camera_from_tag,
@@ -127,8 +130,9 @@ impl Renderer {
         out.width = self.camera.width;
         out.height = self.camera.height;
         out.pixels.clear();
+        // Rounding half up (the levels are never negative); `round` is a library call.
         out.pixels
-            .extend(radiance.iter().map(|v| v.round().clamp(0.0, 255.0) as u8));
+            .extend(radiance.iter().map(|v| (v.clamp(0.0, 255.0) + 0.5) as u8));
     }
 
     /// The light each pixel gathers over an exposure (grey levels, not quantised), written
@@ -153,17 +157,17 @@ impl Renderer {
             return;
         }
         let per_instant = views.len() / instants;
-        let planes: Vec<(&AprilTag, TagPlane)> = views
+        let planes: Vec<TagPlane> = views
             .iter()
-            .map(|v| (v.tag, TagPlane::new(&v.camera_from_tag)))
+            .map(|v| TagPlane::new(v.tag, &v.camera_from_tag))
             .collect();
         let Some((u0, v0, u1, v1)) = self.covered(views) else {
             return;
         };
-        let surface = |group: &[(&AprilTag, TagPlane)], n: &Vector2<f64>| {
+        let surface = |group: &[TagPlane], n: &Vector2<f64>| {
             group
                 .iter()
-                .map(|(tag, plane)| plane.surface(tag, n))
+                .map(|plane| plane.surface(n))
                 .find(|s| *s != Surface::Outside)
                 .unwrap_or(Surface::Outside)
         };
@@ -172,21 +176,44 @@ impl Renderer {
             Surface::White => shading.white,
             Surface::Outside => shading.background,
         };
+        // What each pixel corner of the rectangle sees, once per instant: a corner is shared
+        // by four pixels.
+        let (cols, rows) = (u1 - u0 + 2, v1 - v0 + 2);
+        let mut corner_surfaces = vec![Surface::Outside; cols * rows * instants];
+        for (g, group) in planes.chunks(per_instant).enumerate() {
+            let grid = &mut corner_surfaces[g * cols * rows..(g + 1) * cols * rows];
+            for j in 0..rows {
+                for i in 0..cols {
+                    grid[j * cols + i] =
+                        surface(group, &self.corner_rays[(v0 + j) * (w + 1) + u0 + i]);
+                }
+            }
+        }
         for j in v0..=v1 {
             for i in u0..=u1 {
-                let corners = [
-                    self.corner_rays[j * (w + 1) + i],
-                    self.corner_rays[j * (w + 1) + i + 1],
-                    self.corner_rays[(j + 1) * (w + 1) + i],
-                    self.corner_rays[(j + 1) * (w + 1) + i + 1],
-                ];
+                let k = j * w + i;
+                let (ci, cj) = (i - u0, j - v0);
                 let mut total = 0.0;
-                for group in planes.chunks(per_instant) {
-                    let centre = surface(group, &self.centre_rays[j * w + i]);
-                    let uniform = corners.iter().all(|c| surface(group, c) == centre);
+                for (g, group) in planes.chunks(per_instant).enumerate() {
+                    let grid = &corner_surfaces[g * cols * rows..(g + 1) * cols * rows];
+                    let centre = surface(group, &self.centre_rays[k]);
+                    let uniform = [
+                        grid[cj * cols + ci],
+                        grid[cj * cols + ci + 1],
+                        grid[(cj + 1) * cols + ci],
+                        grid[(cj + 1) * cols + ci + 1],
+                    ]
+                    .iter()
+                    .all(|c| *c == centre);
                     total += if uniform {
                         level(centre)
                     } else {
+                        let corners = [
+                            self.corner_rays[j * (w + 1) + i],
+                            self.corner_rays[j * (w + 1) + i + 1],
+                            self.corner_rays[(j + 1) * (w + 1) + i],
+                            self.corner_rays[(j + 1) * (w + 1) + i + 1],
+                        ];
                         let mut sum = 0.0;
                         for sj in 0..SUPERSAMPLE {
                             let b = (sj as f64 + 0.5) / SUPERSAMPLE as f64;
@@ -202,7 +229,6 @@ impl Renderer {
                         sum / (SUPERSAMPLE * SUPERSAMPLE) as f64
                     };
                 }
-                let k = j * w + i;
                 radiance[k] = (total / instants as f64) as f32 * light(k);
             }
         }
@@ -280,37 +306,60 @@ impl Renderer {
     }
 }
 
-/// The tag's plane in the camera frame, for ray intersections.
-struct TagPlane {
-    origin: Vector3<f64>,
+/// The tag's plane in the camera frame, for ray intersections: the ray of normalised
+/// coordinates `n` (direction `d = (n, 1)`) meets the plane at `s d`, `s = (N . o) / (N . d)`,
+/// whose cell coordinates are affine in `s d`; everything but the one division per ray is
+/// computed once per view.
+struct TagPlane<'a> {
+    tag: &'a AprilTag,
     normal: Vector3<f64>,
-    x_axis: Vector3<f64>,
-    y_axis: Vector3<f64>,
+    /// `N . o`.
+    normal_dot_origin: f64,
+    /// The tag's x axis in cells per metre.
+    col_axis: Vector3<f64>,
+    /// Its y axis likewise.
+    row_axis: Vector3<f64>,
+    /// The cell coordinates of the camera's centre (where `s d = 0` lands).
+    col_origin: f64,
+    /// Likewise.
+    row_origin: f64,
 }
 
-impl TagPlane {
-    fn new(camera_from_tag: &Pose) -> Self {
+impl<'a> TagPlane<'a> {
+    fn new(tag: &'a AprilTag, camera_from_tag: &Pose) -> Self {
         let r = camera_from_tag.rotation.matrix();
+        let origin = camera_from_tag.translation.vector;
+        let normal: Vector3<f64> = r.column(2).into_owned();
+        let per_cell = 1.0 / tag.cell_m();
+        let col_axis: Vector3<f64> = r.column(0) * per_cell;
+        let row_axis: Vector3<f64> = r.column(1) * per_cell;
+        let half = crate::tag::GRID_CELLS as f64 / 2.0;
         Self {
-            origin: camera_from_tag.translation.vector,
-            normal: r.column(2).into_owned(),
-            x_axis: r.column(0).into_owned(),
-            y_axis: r.column(1).into_owned(),
+            tag,
+            normal,
+            normal_dot_origin: normal.dot(&origin),
+            col_origin: half - col_axis.dot(&origin),
+            row_origin: half - row_axis.dot(&origin),
+            col_axis,
+            row_axis,
         }
     }
 
     /// What the ray of normalised coordinates `n` meets.
-    fn surface(&self, tag: &AprilTag, n: &Vector2<f64>) -> Surface {
+    #[inline]
+    fn surface(&self, n: &Vector2<f64>) -> Surface {
         let d = Vector3::new(n.x, n.y, 1.0);
         let denominator = self.normal.dot(&d);
         if denominator.abs() < 1e-12 {
             return Surface::Outside;
         }
-        let s = self.normal.dot(&self.origin) / denominator;
+        let s = self.normal_dot_origin / denominator;
         if s <= 0.0 {
             return Surface::Outside;
         }
-        let rel = d * s - self.origin;
-        tag.surface_at(self.x_axis.dot(&rel), self.y_axis.dot(&rel))
+        self.tag.surface_at_cell(
+            s * self.col_axis.dot(&d) + self.col_origin,
+            s * self.row_axis.dot(&d) + self.row_origin,
+        )
     }
 }

@@ -14,6 +14,7 @@ use nalgebra::{Point3, Rotation3, Translation3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
+use rand_xoshiro::Xoshiro256PlusPlus;
 use serde::{Deserialize, Serialize};
 
 use crate::camera::PinholeCamera;
@@ -242,11 +243,16 @@ pub struct SimulatedCamera {
     true_camera: PinholeCamera,
     true_mount: CameraMount,
     renderer: Renderer,
-    rng: ChaCha8Rng,
+    rng: Xoshiro256PlusPlus,
     radiance: Vec<f32>,
+    /// The noise's standard deviation by signal, in sixteenths of a grey level (0 to 256).
+    sigma_by_level: Vec<f32>,
 }
 
-fn normal(rng: &mut ChaCha8Rng) -> f64 {
+/// Steps of [`SimulatedCamera`]'s noise table per grey level.
+const SIGMA_STEPS_PER_LEVEL: f32 = 16.0;
+
+fn normal(rng: &mut impl Rng) -> f64 {
     rng.sample::<f64, _>(StandardNormal)
 }
 
@@ -289,7 +295,14 @@ impl SimulatedCamera {
             value: e.value,
             expected: e.expected,
         })?;
-        let rng = ChaCha8Rng::seed_from_u64(spec.seed);
+        let rng = Xoshiro256PlusPlus::seed_from_u64(spec.seed);
+        let noise = spec.noise;
+        let sigma_by_level = (0..=(256.0 * SIGMA_STEPS_PER_LEVEL) as usize)
+            .map(|k| {
+                let signal = k as f64 / SIGMA_STEPS_PER_LEVEL as f64;
+                (noise.read_levels * noise.read_levels + noise.shot_gain * signal).sqrt() as f32
+            })
+            .collect();
         Ok(Self {
             spec,
             true_camera,
@@ -297,6 +310,7 @@ impl SimulatedCamera {
             renderer,
             rng,
             radiance: Vec::new(),
+            sigma_by_level,
         })
     }
 
@@ -393,14 +407,16 @@ impl SimulatedCamera {
         self.renderer
             .render_exposure(&views, instants, &self.spec.shading, &mut self.radiance);
         let noise = self.spec.noise;
-        let gain = 1.0 + noise.gain_jitter * normal(&mut self.rng);
+        let gain = (1.0 + noise.gain_jitter * self.rng.sample::<f64, _>(StandardNormal)) as f32;
         let rng = &mut self.rng;
+        let table = &self.sigma_by_level;
+        let top = (table.len() - 1) as f32;
         let pixels = self.radiance.iter().map(|&light| {
-            let signal = light as f64 * gain;
-            let sigma =
-                (noise.read_levels * noise.read_levels + noise.shot_gain * signal.max(0.0)).sqrt();
-            let value = signal + sigma * rng.sample::<f64, _>(StandardNormal);
-            value.round().clamp(0.0, 255.0) as u8
+            let signal = (light * gain).max(0.0);
+            let sigma = table[(signal * SIGMA_STEPS_PER_LEVEL).min(top) as usize];
+            let value = signal + sigma * rng.sample::<f32, _>(StandardNormal);
+            // Rounding half up of a clamped level (`round` is a library call).
+            (value.clamp(0.0, 255.0) + 0.5) as u8
         });
         let image = GrayImage {
             width: self.true_camera.width,

@@ -88,8 +88,14 @@ impl AprilTag {
     /// What the tag's plane looks like at `(x, y)` (m, the tag's frame).
     pub fn surface_at(&self, x: f64, y: f64) -> Surface {
         let cell = self.cell_m();
-        let half = cell * GRID_CELLS as f64 / 2.0;
-        let (col, row) = ((x + half) / cell, (y + half) / cell);
+        let half = GRID_CELLS as f64 / 2.0;
+        self.surface_at_cell(x / cell + half, y / cell + half)
+    }
+
+    /// What the tag looks like at `(col, row)`, in cells from the grid's top-left corner
+    /// (the quiet zone's outer corner; the grid spans 0 to 10 both ways).
+    #[inline]
+    pub fn surface_at_cell(&self, col: f64, row: f64) -> Surface {
         if !(col >= 0.0 && row >= 0.0 && col < GRID_CELLS as f64 && row < GRID_CELLS as f64) {
             return Surface::Outside;
         }
