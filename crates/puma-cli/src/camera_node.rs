@@ -29,11 +29,15 @@ use puma_vision::{
 /// How many truth samples the tap holds (4 s at 1 kHz): the node drains it every millisecond.
 pub const TRUTH_TAP_CAPACITY: usize = 4096;
 
+/// How many frames a camera may fall behind the arm's clock before the node drops frames.
+const MAX_FRAMES_BEHIND: u64 = 3;
+
 /// What a camera node did.
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct CameraNodeSummary {
-    /// Per camera: name, frames published, frames with a tag, images published.
-    pub cameras: Vec<(String, u64, u64, u64)>,
+    /// Per camera: name, frames published, frames with a tag, images published, frames
+    /// dropped because the node fell behind, frames that could not be exposed.
+    pub cameras: Vec<(String, u64, u64, u64, u64, u64)>,
     /// Publications that failed (each also printed once).
     pub publish_errors: u64,
 }
@@ -54,6 +58,8 @@ struct Camera {
     published: u64,
     detected: u64,
     images: u64,
+    dropped: u64,
+    capture_errors: u64,
 }
 
 /// The PNG of an 8-bit grayscale image.
@@ -136,6 +142,8 @@ impl CameraNode {
                 published: 0,
                 detected: 0,
                 images: 0,
+                dropped: 0,
+                capture_errors: 0,
             });
         }
         let session = session.clone();
@@ -170,13 +178,34 @@ impl CameraNode {
                         let next = cam
                             .next_frame
                             .get_or_insert_with(|| cam.sim.first_frame_after(earliest));
+                        // A node more than a few frames behind (a slow machine, a debug
+                        // build) drops what it cannot expose in time, as a camera whose
+                        // reader is slow does: it goes on from the newest ended exposure
+                        // (never older than the history).
+                        let newest =
+                            ((latest - half) * cam.sim.spec().rate_hz).floor().max(0.0) as u64;
+                        if newest > *next + MAX_FRAMES_BEHIND {
+                            cam.dropped += newest - *next;
+                            *next = newest;
+                        }
                         while cam.sim.stamp_s(*next) + half <= latest {
                             let k = *next;
                             *next += 1;
-                            let frame = cam
+                            match cam
                                 .sim
-                                .capture(k, &scene, |t| history.at(t).map(|q| model.fk(&q)))?;
-                            cam.in_flight.push_back(frame);
+                                .capture(k, &scene, |t| history.at(t).map(|q| model.fk(&q)))
+                            {
+                                Ok(frame) => cam.in_flight.push_back(frame),
+                                Err(e) => {
+                                    if cam.capture_errors == 0 {
+                                        eprintln!(
+                                            "puma cameras: {}: frame {k} not exposed: {e}",
+                                            cam.sim.spec().name
+                                        );
+                                    }
+                                    cam.capture_errors += 1;
+                                }
+                            }
                         }
                         while cam
                             .in_flight
@@ -217,6 +246,8 @@ impl CameraNode {
                         cam.published,
                         cam.detected,
                         cam.images,
+                        cam.dropped,
+                        cam.capture_errors,
                     ));
                 }
                 Ok(summary)
