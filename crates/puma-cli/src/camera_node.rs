@@ -16,14 +16,12 @@ use std::time::Duration;
 
 use anyhow::Context as _;
 use base64::Engine as _;
-use nalgebra::UnitQuaternion;
-use puma_experiment::vision_bench::History;
-use puma_model::{JointVector, Model};
+use puma_model::{JointVector, Model, Pose};
 use puma_net::{CameraPose, DetectionsMessage, ImageMessage, Keys, TagSeen, CAMERA_API_VERSION};
 use puma_sim::TruthSample;
 use puma_vision::{
-    estimate_tag_pose, AprilTag, CameraSpec, Frame, GrayImage, SimulatedCamera, TagDetector,
-    VisualScene,
+    estimate_tag_pose, AprilTag, CameraSpec, Frame, GrayImage, JointHistory, SimulatedCamera,
+    TagDetector, VisualScene,
 };
 
 /// How many truth samples the tap holds (4 s at 1 kHz): the node drains it every millisecond.
@@ -78,12 +76,14 @@ pub fn encode_png(image: &GrayImage) -> anyhow::Result<Vec<u8>> {
 }
 
 /// The detections message of one frame: every tag the detector found, its pose through
-/// `intrinsics` when its size is known (the scene's tags), else left out.
+/// `intrinsics` when its size is known (the scene's tags), else left out; with `truth` (a
+/// simulated camera), each tag's true pose in the true camera frame at the stamp beside it.
 pub fn detections_message(
     frame: &Frame,
     detector: &mut TagDetector,
     intrinsics: &puma_vision::PinholeCamera,
     tags: &[AprilTag],
+    truth: impl Fn(u16) -> Option<Pose>,
 ) -> anyhow::Result<DetectionsMessage> {
     let found = detector.detect(&frame.image)?;
     let mut seen = Vec::new();
@@ -94,16 +94,12 @@ pub fn detections_message(
         let Ok(pose) = estimate_tag_pose(intrinsics, tag, &d.corners_px) else {
             continue;
         };
-        let q = UnitQuaternion::from_rotation_matrix(&pose.camera_from_tag.rotation);
-        let t = pose.camera_from_tag.translation.vector;
         seen.push(TagSeen {
             id: d.id,
             corners_px: d.corners_px.map(|c| [c.x, c.y]),
-            pose_camera: CameraPose {
-                position_m: [t.x, t.y, t.z],
-                quaternion_xyzw: [q.i, q.j, q.k, q.w],
-            },
+            pose_camera: CameraPose::from_pose(&pose.camera_from_tag),
             reprojection_error_px: pose.reprojection_error_px,
+            true_pose_camera: truth(d.id).map(|p| CameraPose::from_pose(&p)),
         });
     }
     Ok(DetectionsMessage {
@@ -154,7 +150,7 @@ impl CameraNode {
         let thread = std::thread::Builder::new()
             .name("puma-cameras".into())
             .spawn(move || -> anyhow::Result<CameraNodeSummary> {
-                let mut history = History::default();
+                let mut history = JointHistory::default();
                 let mut summary = CameraNodeSummary::default();
                 let mut put = |key: &str, text: String| {
                     if let Err(e) = session.put(key, text).wait() {
@@ -214,8 +210,20 @@ impl CameraNode {
                         {
                             let frame = cam.in_flight.pop_front().expect("checked");
                             let nominal = cam.sim.spec().camera;
-                            let message =
-                                detections_message(&frame, &mut cam.detector, &nominal, &tags)?;
+                            let flange = history.at(frame.stamp_s).map(|q| model.fk(&q));
+                            let (sim, stamp_s) = (&cam.sim, frame.stamp_s);
+                            let truth = |id: u16| {
+                                let placed = scene.tags.iter().find(|t| t.tag.id == id)?;
+                                let camera = sim.true_mount().base_from_camera(&flange?);
+                                Some(camera.inverse() * placed.base_from_tag_at(stamp_s))
+                            };
+                            let message = detections_message(
+                                &frame,
+                                &mut cam.detector,
+                                &nominal,
+                                &tags,
+                                truth,
+                            )?;
                             if !message.tags.is_empty() {
                                 cam.detected += 1;
                             }

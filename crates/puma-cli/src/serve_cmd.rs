@@ -8,10 +8,12 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use puma_control::AnyController;
 use puma_model::{ArmParams, Model};
-use puma_net::{open_session, ControlNode, Keys, NetOptions, PlannerNode, RemoteArm, TaskNode};
+use puma_net::{
+    open_session, CameraSubscriber, ControlNode, Keys, NetOptions, PlannerNode, RemoteArm, TaskNode,
+};
 use puma_servo::{LogFiles, ServoConfig, ServoLoop, ServoThread, ThreadOptions};
 use puma_sim::{FaultSpec, SimOptions};
-use puma_tasks::{LocalArm, TaskExecutor};
+use puma_tasks::{LocalArm, TaskExecutor, VisionSetup};
 
 /// How a node joins the network.
 #[derive(clap::Args, Debug, Clone)]
@@ -297,6 +299,16 @@ fn finish_control(control: ControlNode) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Says how many camera messages the task node refused (each camera's first was printed).
+fn report_refused_detections(feed: &CameraSubscriber) {
+    if feed.refused() > 0 {
+        eprintln!(
+            "puma tasks: {} camera messages refused (see the first of each camera above)",
+            feed.refused()
+        );
+    }
+}
+
 /// `puma serve`: the control, planning and task nodes of `model` in one process on the
 /// simulated arm `plant`.
 pub fn serve(
@@ -313,7 +325,14 @@ pub fn serve(
     let cameras = start_cameras(&session, &keys, plant, control_args, truth)?;
     // The task and planning nodes first: once the state is published, they answer.
     let planner = PlannerNode::start(&session, &keys, model.clone())?;
-    let executor = TaskExecutor::spawn(Box::new(arm.clone()), model.clone())?;
+    // The vision tasks hear the cameras on the network, this process's and any other's.
+    let camera_feed = CameraSubscriber::start(&session, &keys)?;
+    let executor = TaskExecutor::spawn_with_cameras(
+        Box::new(arm.clone()),
+        model.clone(),
+        Some(Box::new(camera_feed.feed())),
+        VisionSetup::simulated_default(),
+    )?;
     let tasks = TaskNode::start(&session, &keys, executor, false)?;
     let control = ControlNode::start(&session, &keys, arm.clone(), control_args.state_rate)?;
     eprintln!(
@@ -331,6 +350,7 @@ pub fn serve(
     wait_for_stop(net)?;
     drop(tasks);
     drop(planner);
+    report_refused_detections(&camera_feed);
     finish_cameras(cameras)?;
     finish_control(control)?;
     puma_net::close_session(session);
@@ -383,11 +403,18 @@ pub fn task_node(
     let keys = Keys::new(&net.arm)?;
     let session = open_session(&net_options(net, false))?;
     let remote = RemoteArm::connect(&session, &keys, Duration::from_secs(30))?;
-    let executor = TaskExecutor::spawn(Box::new(remote), model.clone())?;
+    let camera_feed = CameraSubscriber::start(&session, &keys)?;
+    let executor = TaskExecutor::spawn_with_cameras(
+        Box::new(remote),
+        model.clone(),
+        Some(Box::new(camera_feed.feed())),
+        VisionSetup::simulated_default(),
+    )?;
     let _tasks = TaskNode::start(&session, &keys, executor, serve_plan)?;
     eprintln!("puma node task: serving {}", keys.task("*"));
     wait_for_stop(net)?;
     drop(_tasks);
+    report_refused_detections(&camera_feed);
     puma_net::close_session(session);
     Ok(())
 }

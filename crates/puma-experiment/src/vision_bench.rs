@@ -18,12 +18,9 @@ use puma_servo::{Command, ServoHandle, ServoLoop, ServoState};
 use puma_sim::SimulatedArm;
 use puma_traj::JointMove;
 use puma_vision::{
-    estimate_tag_pose, AprilTag, Frame, SimulatedCamera, TagDetection, TagDetector, TagPose,
-    VisualScene,
+    estimate_tag_pose, AprilTag, Frame, JointHistory, SimulatedCamera, TagDetection, TagDetector,
+    TagPose, VisualScene,
 };
-
-/// How much history the bench keeps (s): more than the camera's latency and exposure.
-const HISTORY_S: f64 = 1.0;
 
 /// One frame as the task side receives it, with the truth beside it for the evaluation.
 #[derive(Debug, Clone)]
@@ -45,49 +42,6 @@ pub struct Observation {
     pub true_corners_px: Option<[Vector2<f64>; 4]>,
 }
 
-/// A time-stamped joint vector history, interpolated linearly between ticks.
-#[derive(Debug, Default)]
-pub struct History(VecDeque<(f64, JointVector)>);
-
-impl History {
-    /// Adds a sample (in time order) and forgets those older than a second before it.
-    pub fn push(&mut self, t_s: f64, q: JointVector) {
-        self.0.push_back((t_s, q));
-        while self.0.front().is_some_and(|(t, _)| *t < t_s - HISTORY_S) {
-            self.0.pop_front();
-        }
-    }
-
-    /// The oldest sample's time (s).
-    pub fn earliest_s(&self) -> Option<f64> {
-        self.0.front().map(|(t, _)| *t)
-    }
-
-    /// The newest sample's time (s).
-    pub fn latest_s(&self) -> Option<f64> {
-        self.0.back().map(|(t, _)| *t)
-    }
-
-    /// The joint angles at `t_s`, if the history covers it.
-    pub fn at(&self, t_s: f64) -> Option<JointVector> {
-        let (first, last) = (self.0.front()?, self.0.back()?);
-        if t_s < first.0 - 1e-9 || t_s > last.0 + 1e-9 {
-            return None;
-        }
-        let k = self.0.partition_point(|(t, _)| *t < t_s);
-        if k == 0 {
-            return Some(first.1);
-        }
-        if k >= self.0.len() {
-            return Some(last.1);
-        }
-        let (t0, q0) = self.0[k - 1];
-        let (t1, q1) = self.0[k];
-        let a = if t1 > t0 { (t_s - t0) / (t1 - t0) } else { 1.0 };
-        Some(q0 + (q1 - q0) * a)
-    }
-}
-
 /// The arm, its camera, the scene and the detector.
 pub struct VisionBench {
     /// The servo loop of the simulated arm.
@@ -105,8 +59,8 @@ pub struct VisionBench {
     detector: TagDetector,
     /// The intrinsics the poses are estimated with: the nominal ones until a calibration.
     intrinsics: puma_vision::PinholeCamera,
-    truth: History,
-    measured: History,
+    truth: JointHistory,
+    measured: JointHistory,
     next_frame: u64,
     in_flight: VecDeque<Frame>,
     /// Frames exposed so far.
@@ -163,8 +117,8 @@ impl VisionBench {
             tag,
             detector,
             intrinsics,
-            truth: History::default(),
-            measured: History::default(),
+            truth: JointHistory::default(),
+            measured: JointHistory::default(),
             next_frame: 0,
             in_flight: VecDeque::new(),
             frames_exposed: 0,
@@ -209,7 +163,7 @@ impl VisionBench {
         // A frame whose exposure has ended is exposed now (from the history) and set on its
         // way.
         let half = self.camera.spec().exposure_s / 2.0;
-        if self.next_frame == 0 && self.truth.0.len() == 1 {
+        if self.next_frame == 0 && self.truth.len() == 1 {
             self.next_frame = self.camera.first_frame_after(t);
         }
         while self.camera.stamp_s(self.next_frame) + half <= t {

@@ -21,9 +21,10 @@ use puma_model::{JointVector, Model, Pose};
 use puma_servo::{Command, LogFiles, ServoConfig, ServoLoop, ServoState};
 use puma_sim::Pacing;
 use puma_vision::{
-    refine_eye_in_hand, solve_eye_in_hand, CameraSpec, CornerStation, Decision, HandEyeStation,
-    InteractionChoice, PbvsFormulation, PinholeCamera, RefineOptions, Sighting, SimulatedCamera,
-    TargetMotion, VisualLaw, VisualScene, VisualServoController, VisualServoSettings,
+    refine_eye_in_hand, solve_eye_in_hand, stations_around, CameraSpec, CornerStation, Decision,
+    HandEyeStation, InteractionChoice, PbvsFormulation, PinholeCamera, RefineOptions, Sighting,
+    SimulatedCamera, TargetMotion, VisualLaw, VisualScene, VisualServoController,
+    VisualServoSettings,
 };
 use serde::Serialize;
 
@@ -256,33 +257,11 @@ fn hand_eye(
     goal: &Pose,
     nominal_mount: &Pose,
 ) -> anyhow::Result<HandEyeOutcome> {
-    let tag_centre = bench.scene.tags[0].base_from_tag.translation.vector;
+    let base_from_tag = bench.scene.tags[0].base_from_tag;
     let mut stations = Vec::new();
     let mut corner_stations = Vec::new();
     let mut near = bench.measured_q();
-    for k in 0..STATIONS {
-        // Around the tag's centre: tilted 12-26 deg towards ten directions, turned about the
-        // optical axis by up to 25 deg, nearer or farther.
-        let azimuth = k as f64 * std::f64::consts::TAU / STATIONS as f64;
-        let tilt = (12.0 + 14.0 * ((k * 7) % STATIONS) as f64 / STATIONS as f64).to_radians();
-        let yaw = (if k % 2 == 0 { 1.0 } else { -1.0 }) * (10.0 + 15.0 * (k % 3) as f64 / 2.0);
-        let distance_scale = 0.95 + 0.1 * ((k * 3) % 4) as f64 / 3.0;
-        let axis = Unit::new_normalize(Vector3::new(azimuth.cos(), azimuth.sin(), 0.0));
-        let about_tag = Pose::from_parts(Translation3::from(tag_centre), Rotation3::identity())
-            * Pose::from_parts(
-                Translation3::identity(),
-                Rotation3::from_axis_angle(&axis, tilt),
-            )
-            * Pose::from_parts(Translation3::from(-tag_centre), Rotation3::identity());
-        let mut camera = about_tag
-            * goal
-            * Pose::from_parts(
-                Translation3::identity(),
-                Rotation3::from_axis_angle(&Vector3::z_axis(), yaw.to_radians()),
-            );
-        // Nearer or farther along the optical axis.
-        let ahead = camera.rotation * Vector3::z();
-        camera.translation.vector -= ahead * GOAL_HEIGHT_M * (distance_scale - 1.0);
+    for camera in stations_around(&base_from_tag, goal, GOAL_HEIGHT_M, STATIONS) {
         let q = joints_for_camera(&bench.model, &camera, nominal_mount, &near)?;
         bench.move_to(q, 2.0)?;
         bench.idle(0.3)?;
@@ -382,6 +361,7 @@ pub fn servo_run(
     duration_s: f64,
 ) -> anyhow::Result<RunOutcome> {
     let start = bench.now_s();
+    controller.start(start);
     bench
         .handle
         .send(Command::StartStream)
@@ -430,7 +410,7 @@ pub fn servo_run(
             break;
         }
         let Some(o) = observation else {
-            if let Decision::Lost { .. } = controller.check_age(now, start) {
+            if let Decision::Lost { .. } = controller.check_age(now) {
                 let _ = bench.handle.send(Command::Stop);
                 stopped = true;
                 ended = "target-lost";

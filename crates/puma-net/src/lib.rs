@@ -12,7 +12,8 @@
 //!   tasks, executing them through a link to the control node ([`RemoteArm`] across the
 //!   network, or the servo thread itself when in the same process);
 //! * the **camera nodes**' messages ([`DetectionsMessage`], [`ImageMessage`]) on
-//!   `puma/<arm>/sensors/camera/<name>/detections` and `.../image`.
+//!   `puma/<arm>/sensors/camera/<name>/detections` and `.../image`, which the task node hears
+//!   through a [`CameraSubscriber`] for its vision tasks.
 //!
 //! Messages are JSON with a `"version"` field ([`puma_tasks::wire::API_VERSION`]); the README
 //! documents every field. Who may command is decided by Zenoh's own user/password
@@ -20,16 +21,20 @@
 
 #![deny(missing_docs)]
 
-mod camera;
+mod cameras;
 mod control;
 mod keys;
 mod remote;
 mod session;
 mod task;
 
-pub use camera::{CameraPose, DetectionsMessage, ImageMessage, TagSeen, CAMERA_API_VERSION};
+pub use cameras::CameraSubscriber;
 pub use control::{ControlNode, TeleopCommand, MAX_TELEOP_ANGULAR_RAD_S, MAX_TELEOP_LINEAR_M_S};
 pub use keys::Keys;
+/// The camera nodes' messages (defined beside the camera model, read here and by the tasks).
+pub use puma_vision::messages::{
+    CameraPose, DetectionsMessage, ImageMessage, TagSeen, CAMERA_API_VERSION,
+};
 pub use remote::RemoteArm;
 pub use session::{close_session, open_session, NetOptions, DEFAULT_ENDPOINT};
 pub use task::{PlannerNode, TaskNode};

@@ -22,6 +22,7 @@ pub struct RemoteArm {
     latest: Arc<Mutex<Option<(ArmState, Instant)>>>,
     _state: zenoh::pubsub::Subscriber<()>,
     heartbeat: zenoh::pubsub::Publisher<'static>,
+    teleop: zenoh::pubsub::Publisher<'static>,
     last_beat: Instant,
 }
 
@@ -57,12 +58,17 @@ impl RemoteArm {
             .declare_publisher(keys.heartbeat())
             .wait()
             .map_err(|e| anyhow::anyhow!("declaring {}: {e}", keys.heartbeat()))?;
+        let teleop = session
+            .declare_publisher(keys.teleop())
+            .wait()
+            .map_err(|e| anyhow::anyhow!("declaring {}: {e}", keys.teleop()))?;
         let arm = Self {
             session: session.clone(),
             keys: keys.clone(),
             latest,
             _state: state,
             heartbeat,
+            teleop,
             last_beat: Instant::now() - BEAT_EVERY,
         };
         let started = Instant::now();
@@ -160,5 +166,19 @@ impl ArmLink for RemoteArm {
             self.last_beat = Instant::now();
             let _ = self.heartbeat.put("1").wait();
         }
+    }
+
+    fn stream(&mut self, twist: [f64; 6]) -> Result<(), TaskError> {
+        // The control node checks it as every teleoperation message (finite, within the
+        // teleoperation limits) and starts the stream when the arm holds.
+        let body = serde_json::to_string(&crate::control::TeleopCommand {
+            version: Some(API_VERSION),
+            twist,
+        })
+        .map_err(|e| TaskError::invalid("twist", e.to_string()))?;
+        self.teleop
+            .put(body)
+            .wait()
+            .map_err(|e| TaskError::link(format!("publishing on {}: {e}", self.keys.teleop())))
     }
 }

@@ -4,7 +4,7 @@
 //! trajectory ... returning performance evaluations"), on top of the servo loop:
 //! `calibrate`, `home`, `move`, `plan`, `follow`, `hold`, `stop`, `controller`, `cancel`, and
 //! with a wrist force/torque sensor `tare`, `guarded-move`, `press`, `slide`, `retract` and
-//! `identify-tool`.
+//! `identify-tool`, and with a camera on the flange `hand-eye`, `visual-servo` and `track`.
 //!
 //! * [`requests`]: the tasks as JSON requests, parsed with a precise error for each bad input;
 //! * [`planning`]: knots to a validated path with predicted peaks and limit margins;
@@ -13,6 +13,10 @@
 //! * [`evaluation`]: what every motion task returns (tracking errors, final errors in joint
 //!   and Cartesian space, torques, energy, margins, loop timing); contact tasks add the loop's
 //!   contact figures (`puma_servo::ContactStats`);
+//! * [`camera_feed`]: the cameras' detections as the vision tasks read them, and what the task
+//!   side knows of the cameras and targets;
+//! * [`vision_report`]: what the vision tasks return (a servo's evaluation, a hand-eye
+//!   calibration's result and residuals);
 //! * [`identification`]: a wrist sensor's carried load and bias from readings at rest;
 //! * [`sequence`]: a lab's own composite task, made of the primitives and returning one
 //!   evaluation of the whole;
@@ -26,6 +30,7 @@
 #![deny(missing_docs)]
 #![allow(clippy::needless_range_loop)]
 
+pub mod camera_feed;
 pub mod error;
 pub mod evaluation;
 pub mod executor;
@@ -34,8 +39,10 @@ pub mod link;
 pub mod planning;
 pub mod requests;
 pub mod sequence;
+pub mod vision_report;
 pub mod wire;
 
+pub use camera_feed::{CameraFeed, LatestDetections, TaskCamera, VisionSetup};
 pub use error::TaskError;
 pub use evaluation::Evaluation;
 pub use executor::{TaskExecutor, TaskOutcome};

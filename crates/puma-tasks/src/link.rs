@@ -19,6 +19,10 @@ pub trait ArmLink: Send {
     fn request(&mut self, request: &ControlRequest) -> Result<ControlAck, TaskError>;
     /// Tells the control node this commander is alive (while a trajectory it sent runs).
     fn beat(&mut self);
+    /// Streams a twist of the tool point in base axes (m/s, then rad/s; finite, the caller
+    /// validates) through the loop's teleoperation path, with its dead-man, speed and
+    /// acceleration shaping and the supervisor; starts the stream if the arm is holding.
+    fn stream(&mut self, twist: [f64; 6]) -> Result<(), TaskError>;
 }
 
 /// How long the loop may take to pick up a command before the link gives up (s).
@@ -135,6 +139,10 @@ impl<C: ControllerSet + From<AnyController>> ArmLink for Arc<LocalArm<C>> {
 
     fn beat(&mut self) {
         self.heartbeat.beat();
+    }
+
+    fn stream(&mut self, twist: [f64; 6]) -> Result<(), TaskError> {
+        LocalArm::stream(self, twist)
     }
 }
 

@@ -6,13 +6,18 @@ use puma_traj::knots::KnotFile;
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 
+mod vision;
+pub use vision::{
+    HandEyeTask, LawName, MountChoice, VisualGoal, VisualServoTask, DEFAULT_VIEW_DISTANCE_M,
+};
+
 use crate::error::TaskError;
 use crate::wire::{
     check_version, ControllerSpec, JointPath, PathSpec, MAX_MESSAGE_BYTES, MAX_PATH_DURATION_S,
 };
 
 /// The task names, as in `puma/<arm>/task/<name>`.
-pub const TASK_NAMES: [&str; 15] = [
+pub const TASK_NAMES: [&str; 18] = [
     "calibrate",
     "home",
     "move",
@@ -28,6 +33,9 @@ pub const TASK_NAMES: [&str; 15] = [
     "slide",
     "retract",
     "identify-tool",
+    "hand-eye",
+    "visual-servo",
+    "track",
 ];
 
 /// Where a move goes.
@@ -117,6 +125,14 @@ pub enum Task {
     /// Find the mass and centre of mass the wrist sensor carries, and its bias, from static
     /// poses of the wrist around the present one; `apply` them to the loop's model and tare.
     IdentifyTool(IdentifyTool),
+    /// Calibrate the hand-eye transform of a camera on the flange: stations around the tag,
+    /// `AX = XB` (Park and Martin); the result is kept for the next visual servos.
+    HandEye(HandEyeTask),
+    /// Servo the camera to a goal view of a tag (IBVS or PBVS) until the corners stay within
+    /// the threshold for the settle time.
+    VisualServo(VisualServoTask),
+    /// Keep the goal view of a moving tag until cancelled (or for `duration_s`).
+    Track(VisualServoTask),
     /// Cancel one queued or running task, or all.
     Cancel {
         /// The task; `None` for all.
@@ -143,6 +159,9 @@ impl Task {
             Task::Slide(_) => "slide",
             Task::Retract(_) => "retract",
             Task::IdentifyTool(_) => "identify-tool",
+            Task::HandEye(_) => "hand-eye",
+            Task::VisualServo(_) => "visual-servo",
+            Task::Track(_) => "track",
         }
     }
 }
@@ -627,6 +646,9 @@ pub fn parse_task(name: &str, payload: &[u8]) -> Result<TaskRequest, TaskError> 
                 apply: b.apply.unwrap_or(true),
             })
         }
+        "hand-eye" => Task::HandEye(vision::parse_hand_eye(rest)?),
+        "visual-servo" => Task::VisualServo(vision::parse_visual_servo(rest, false)?),
+        "track" => Task::Track(vision::parse_visual_servo(rest, true)?),
         "cancel" => {
             let b: CancelBody = body(rest)?;
             Task::Cancel { task_id: b.task_id }

@@ -66,6 +66,7 @@ use puma_model::rotation::{angle_between, rotation_angle, rotation_vector};
 use puma_model::Pose;
 
 pub mod refine;
+pub mod stations;
 
 /// The fewest stations the solver takes: two give one motion, whose axis leaves the rotation
 /// about it undetermined; three give three motions about (in general) distinct axes.

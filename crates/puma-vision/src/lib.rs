@@ -12,6 +12,10 @@
 //! * [`pose`]: the tag's pose from its corners through the full camera model
 //!   ([`estimate_tag_pose`]), with its reprojection error;
 //! * [`image`]: the grayscale frame ([`GrayImage`]);
+//! * [`messages`]: what a camera node publishes, its detections and images
+//!   ([`DetectionsMessage`], [`ImageMessage`]), checked when read;
+//! * [`joint_history`]: the arm's joint angles over the last second, for a frame's stamp
+//!   ([`JointHistory`]);
 //! * [`mount`]: where a camera is, on the flange or fixed ([`CameraMount`]);
 //! * [`scene`]: the targets on the table, still or moving, and occlusions ([`VisualScene`]);
 //! * [`sensor`]: the simulated camera: frame rate, exposure, latency, motion blur, noise, and
@@ -36,6 +40,8 @@ pub mod camera;
 pub mod detect;
 pub mod hand_eye;
 pub mod image;
+pub mod joint_history;
+pub mod messages;
 pub mod mount;
 pub mod pose;
 pub mod render;
@@ -51,11 +57,14 @@ pub use detect::{TagDetection, TagDetector};
 pub use hand_eye::refine::{
     refine_eye_in_hand, CornerStation, RefineOptions, RefineStd, RefineStop, RefinedHandEye,
 };
+pub use hand_eye::stations::stations_around;
 pub use hand_eye::{
     solve_eye_in_hand, solve_eye_to_hand, EyeToHandSolution, HandEyeResiduals, HandEyeSolution,
     HandEyeStation, PairResidual, StationResidual,
 };
 pub use image::GrayImage;
+pub use joint_history::JointHistory;
+pub use messages::{CameraPose, DetectionsMessage, ImageMessage, TagSeen, CAMERA_API_VERSION};
 pub use mount::{look_at, CameraMount, MountKind};
 pub use pose::{estimate_tag_pose, TagPose};
 pub use render::{Renderer, Shading, TagView};
@@ -92,4 +101,7 @@ pub enum VisionError {
     /// message says which and how many.
     #[error("degenerate input: {0}")]
     Degenerate(String),
+    /// A camera message that cannot be used: the message says what and where.
+    #[error("camera message: {0}")]
+    Message(String),
 }

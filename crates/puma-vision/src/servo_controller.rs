@@ -139,6 +139,8 @@ pub struct VisualServoController {
     flange_from_camera: Pose,
     settings: VisualServoSettings,
     last_frame: Option<u64>,
+    /// When the run started (s, arm clock): before any usable frame, data is as old as this.
+    started_s: Option<f64>,
     last_fresh_stamp_s: Option<f64>,
     under_threshold_since_s: Option<f64>,
     /// The last sighting's tag position in the base frame and its stamp.
@@ -147,7 +149,8 @@ pub struct VisualServoController {
     target_velocity_m_s: Vector3<f64>,
     /// Frames whose detection moved the arm.
     pub frames_used: u64,
-    /// Frames without a usable detection, or repeating an earlier frame.
+    /// Frames without a usable detection: the tag not found, or the frame already older than
+    /// the data age limit (a frame repeated is not counted again).
     pub frames_dropped: u64,
 }
 
@@ -194,6 +197,7 @@ impl VisualServoController {
             flange_from_camera,
             settings,
             last_frame: None,
+            started_s: None,
             last_fresh_stamp_s: None,
             under_threshold_since_s: None,
             last_tag_in_base: None,
@@ -218,11 +222,19 @@ impl VisualServoController {
         &self.settings
     }
 
+    /// Marks the run's start (s, arm clock): no usable frame within the data age limit of it is
+    /// a lost target. Without it the first call to [`Self::check_age`] or [`Self::on_frame`]
+    /// marks it.
+    pub fn start(&mut self, now_s: f64) {
+        self.started_s = Some(now_s);
+    }
+
     /// Between frames, at every tick: [`Decision::Lost`] once the newest usable data is older
-    /// than the limit (or none ever came within that long of `started_s`), else
+    /// than the limit (or none ever came within that long of the start), else
     /// [`Decision::Keep`].
-    pub fn check_age(&self, now_s: f64, started_s: f64) -> Decision {
-        let since = self.last_fresh_stamp_s.unwrap_or(started_s);
+    pub fn check_age(&mut self, now_s: f64) -> Decision {
+        let started = *self.started_s.get_or_insert(now_s);
+        let since = self.last_fresh_stamp_s.unwrap_or(started);
         let age_s = now_s - since;
         if age_s > self.settings.max_data_age_s {
             Decision::Lost { age_s }
@@ -240,16 +252,22 @@ impl VisualServoController {
         base_from_flange_now: &Pose,
         now_s: f64,
     ) -> Result<FrameStep, VisionError> {
+        self.started_s.get_or_insert(now_s);
         let repeated = self.last_frame.is_some_and(|f| sighting.frame <= f);
+        // A frame that arrives already older than the limit (a node that fell behind, a network
+        // that held it) never moves the arm.
+        let stale = now_s - sighting.stamp_s > self.settings.max_data_age_s;
         let usable = match (sighting.corners_px, sighting.camera_from_tag) {
-            (Some(c), Some(p)) if !repeated => Some((c, p)),
+            (Some(c), Some(p)) if !repeated && !stale => Some((c, p)),
             _ => None,
         };
         let Some((corners_px, camera_then_from_tag)) = usable else {
-            self.frames_dropped += 1;
+            if !repeated {
+                self.frames_dropped += 1;
+            }
             self.under_threshold_since_s = None;
             return Ok(FrameStep {
-                decision: self.check_age(now_s, now_s),
+                decision: self.check_age(now_s),
                 mean_error_px: f64::NAN,
                 max_error_px: f64::NAN,
                 camera_twist: Twist::default(),

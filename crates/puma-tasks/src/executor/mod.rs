@@ -7,7 +7,7 @@
 //! beats the control node's heartbeat; if this thread or its process dies, the heartbeat
 //! stops and the control node stops the arm by itself.
 
-use std::collections::VecDeque;
+use std::collections::{HashMap, VecDeque};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc;
 use std::thread::JoinHandle;
@@ -18,6 +18,7 @@ use puma_traj::task_frame::TaskFrame;
 use puma_traj::{JointMove, Trajectory};
 use serde::{Deserialize, Serialize};
 
+use crate::camera_feed::{CameraFeed, VisionSetup};
 use crate::error::TaskError;
 use crate::evaluation::Evaluation;
 use crate::link::ArmLink;
@@ -26,6 +27,7 @@ use crate::requests::{MoveTarget, QueueMode, Task, TaskRequest};
 use crate::wire::{ArmState, CalibrationSummary, ControlRequest, JointPath, PathSpec, API_VERSION};
 
 mod contact;
+mod vision;
 
 /// What a task returns.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -59,6 +61,12 @@ pub struct TaskOutcome {
     /// What `identify-tool` found.
     #[serde(default)]
     pub tool: Option<crate::identification::ToolIdentification>,
+    /// How a visual servo or a tracking went (`visual-servo`, `track`).
+    #[serde(default)]
+    pub vision: Option<crate::vision_report::VisionEvaluation>,
+    /// What the hand-eye calibration found (`hand-eye`).
+    #[serde(default)]
+    pub hand_eye: Option<crate::vision_report::HandEyeReport>,
     /// Tasks cancelled (`cancel`, `stop`).
     pub cancelled: Option<Vec<u64>>,
     /// The servo state when the task ended.
@@ -80,6 +88,8 @@ impl TaskOutcome {
             approach: None,
             contact: None,
             tool: None,
+            vision: None,
+            hand_eye: None,
             cancelled: None,
             final_state: None,
         }
@@ -190,8 +200,20 @@ fn knot_times(spec: &PathSpec, path: &dyn Trajectory) -> Vec<f64> {
 }
 
 impl TaskExecutor {
-    /// Starts the executor over `link`; `model` is used for planning and evaluations.
+    /// Starts the executor over `link`; `model` is used for planning and evaluations. Without
+    /// cameras: the vision tasks are refused.
     pub fn spawn(link: Box<dyn ArmLink>, model: Model) -> std::io::Result<Self> {
+        Self::spawn_with_cameras(link, model, None, VisionSetup::simulated_default())
+    }
+
+    /// Starts the executor with a camera feed for the vision tasks (`hand-eye`,
+    /// `visual-servo`, `track`), which know the cameras and targets from `vision`.
+    pub fn spawn_with_cameras(
+        link: Box<dyn ArmLink>,
+        model: Model,
+        cameras: Option<Box<dyn CameraFeed>>,
+        vision: VisionSetup,
+    ) -> std::io::Result<Self> {
         let (tx, rx) = mpsc::channel();
         let checks_model = model.clone();
         let join = std::thread::Builder::new()
@@ -205,6 +227,9 @@ impl TaskExecutor {
                     current: None,
                     cancel_current: None,
                     shutdown: false,
+                    cameras,
+                    vision,
+                    mounts: HashMap::new(),
                 }
                 .run()
             })?;
@@ -286,6 +311,12 @@ struct Worker {
     current: Option<(u64, &'static str)>,
     cancel_current: Option<String>,
     shutdown: bool,
+    /// The cameras' detections, for the vision tasks.
+    cameras: Option<Box<dyn CameraFeed>>,
+    /// What the vision tasks know of the cameras and targets.
+    vision: VisionSetup,
+    /// The hand-eye transforms calibrated so far, by camera.
+    mounts: HashMap<String, puma_model::Pose>,
 }
 
 /// Poll period of a running motion (the heartbeat beats at this rate).
@@ -468,6 +499,9 @@ impl Worker {
             Task::Slide(sl) => self.slide(id, name, sl),
             Task::Retract(r) => self.retract(id, name, r),
             Task::IdentifyTool(t) => self.identify_tool(id, name, t),
+            Task::HandEye(h) => self.hand_eye(id, name, h),
+            Task::VisualServo(v) => self.visual_servo(id, name, v, false),
+            Task::Track(v) => self.visual_servo(id, name, v, true),
             Task::Cancel { .. } | Task::Stop => unreachable!("handled on arrival"),
         };
         let mut outcome = result.unwrap_or_else(|e| TaskOutcome::failed(id, name, e));
