@@ -154,9 +154,11 @@ enum Command {
         /// 1 at 200 Hz calibration ends at 2.2 s and Table 2 runs from 7.6 to 18.6 s); see
         /// `puma calibrate --help`.
         /// A run that faults is named in the output and metrics, the others still run, and
-        /// the exit status is 1. Repeatable.
-        #[arg(long, value_name = "FAULT", value_parser = parse_fault)]
-        inject: Vec<puma_sim::FaultSpec>,
+        /// the exit status is 1. With `--scenario visual-servo` also the vision faults
+        /// `camera-freeze@T`, `camera-drop@T`, `target-occluded@T[:D]` (D s, default 1).
+        /// Repeatable.
+        #[arg(long, value_name = "FAULT", value_parser = parse_injection)]
+        inject: Vec<Injection>,
         /// Skip the figures.
         #[arg(long)]
         no_figures: bool,
@@ -272,6 +274,15 @@ enum NodeCommand {
         #[arg(long, value_name = "NAME|FILE")]
         tool: Option<String>,
     },
+    /// A camera node ("sensor PC"): simulated cameras picturing the arm from its published
+    /// state, or the detector on a folder of image files; publishes detections every frame on
+    /// `puma/<arm>/sensors/camera/<name>/detections` and images on `.../image`.
+    Camera {
+        #[command(flatten)]
+        net: serve_cmd::NetArgs,
+        #[command(flatten)]
+        camera: serve_cmd::CameraArgs,
+    },
 }
 
 fn load_model(cli: &Cli) -> anyhow::Result<Model> {
@@ -365,10 +376,17 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 } else {
                     controllers
                 },
-                faults: inject,
+                faults: split_injections(&inject).0,
+                vision_faults: split_injections(&inject).1,
                 figures: !no_figures,
                 progress: !json && io::stderr().is_terminal(),
             };
+            if scenario != Scenario::VisualServo && !options.vision_faults.is_empty() {
+                bail!(
+                    "--inject {:?}: only --scenario visual-servo has cameras",
+                    options.vision_faults[0]
+                );
+            }
             let started = std::time::Instant::now();
             if scenario == Scenario::VisualServo {
                 let run = puma_experiment::visual::run(&options)?;
@@ -504,6 +522,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 serve_plan,
                 tool,
             } => serve_cmd::task_node(&model, &net, serve_plan, tool.as_deref())?,
+            NodeCommand::Camera { net, camera } => serve_cmd::camera_node(&plant, &net, &camera)?,
         },
         Command::Bench { json, quick } => {
             let effort = if quick {
@@ -526,6 +545,39 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
 pub(crate) fn parse_fault(text: &str) -> Result<puma_sim::FaultSpec, String> {
     text.parse()
         .map_err(|e: puma_sim::FaultParseError| e.to_string())
+}
+
+/// A fault to inject on a command that runs vision too: the arm's, or the cameras' and the
+/// scene's.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) enum Injection {
+    /// Into the simulated arm.
+    Arm(puma_sim::FaultSpec),
+    /// Into the simulated cameras or the scene.
+    Vision(puma_vision::VisionFault),
+}
+
+/// `--inject` of the commands with cameras: a vision fault by its name, else an arm fault.
+pub(crate) fn parse_injection(text: &str) -> Result<Injection, String> {
+    match puma_vision::parse_vision_fault(text) {
+        Some(parsed) => parsed.map(Injection::Vision),
+        None => parse_fault(text).map(Injection::Arm),
+    }
+}
+
+/// The arm's faults and the vision faults of `injections`.
+pub(crate) fn split_injections(
+    injections: &[Injection],
+) -> (Vec<puma_sim::FaultSpec>, Vec<puma_vision::VisionFault>) {
+    let mut arm = Vec::new();
+    let mut vision = Vec::new();
+    for i in injections {
+        match i {
+            Injection::Arm(f) => arm.push(*f),
+            Injection::Vision(f) => vision.push(*f),
+        }
+    }
+    (arm, vision)
 }
 
 fn main() -> ExitCode {

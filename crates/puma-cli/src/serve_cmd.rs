@@ -12,7 +12,7 @@ use puma_net::{
     open_session, CameraSubscriber, ControlNode, Keys, NetOptions, PlannerNode, RemoteArm, TaskNode,
 };
 use puma_servo::{LogFiles, ServoConfig, ServoLoop, ServoThread, ThreadOptions};
-use puma_sim::{FaultSpec, SimOptions};
+use puma_sim::SimOptions;
 use puma_tasks::{LocalArm, TaskExecutor, VisionSetup};
 
 /// How a node joins the network.
@@ -51,9 +51,11 @@ pub struct ControlArgs {
     /// Seed of the simulated arm's power-on state.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Inject a simulator fault (see `puma calibrate --help`). Repeatable.
-    #[arg(long, value_name = "FAULT", value_parser = crate::parse_fault)]
-    pub inject: Vec<FaultSpec>,
+    /// Inject a simulator fault (see `puma calibrate --help`), or a fault of the simulated
+    /// cameras: `camera-freeze@T`, `camera-drop@T`, `target-occluded@T[:D]` (T, D in seconds
+    /// of the arm's clock; D default 1). Repeatable.
+    #[arg(long, value_name = "FAULT", value_parser = crate::parse_injection)]
+    pub inject: Vec<crate::Injection>,
     /// Write the servo log (every tick) into DIR: run-000001.mcap, ... (compressed,
     /// rotating; `puma log export-csv DIR` makes a CSV of it).
     #[arg(long, value_name = "DIR")]
@@ -95,18 +97,18 @@ pub struct ControlArgs {
 
 /// The camera specs `--cameras` names, seeded from `--seed`.
 fn camera_specs(args: &ControlArgs) -> anyhow::Result<Vec<puma_vision::CameraSpec>> {
+    named_cameras(&args.cameras, args.seed)
+}
+
+/// The simulated cameras `names` lists (`hand`, `fixed`, or `none`), seeded from `seed`.
+fn named_cameras(names: &str, seed: u64) -> anyhow::Result<Vec<puma_vision::CameraSpec>> {
     let mut specs = Vec::new();
-    for name in args
-        .cameras
-        .split(',')
-        .map(str::trim)
-        .filter(|n| !n.is_empty())
-    {
+    for name in names.split(',').map(str::trim).filter(|n| !n.is_empty()) {
         match name {
             "none" => return Ok(Vec::new()),
-            "hand" => specs.push(puma_vision::CameraSpec::hand(args.seed)),
+            "hand" => specs.push(puma_vision::CameraSpec::hand(seed)),
             // Its own draw of the hidden truth.
-            "fixed" => specs.push(puma_vision::CameraSpec::fixed(args.seed.wrapping_add(1))),
+            "fixed" => specs.push(puma_vision::CameraSpec::fixed(seed.wrapping_add(1))),
             other => anyhow::bail!("--cameras {other}: expected hand, fixed or none"),
         }
     }
@@ -125,14 +127,7 @@ fn start_cameras(
     let Some(truth) = truth.filter(|_| !specs.is_empty()) else {
         return Ok(None);
     };
-    if !(args.image_rate.is_finite() && (0.1..=30.0).contains(&args.image_rate)) {
-        anyhow::bail!(
-            "--image-rate {}: must be between 0.1 and 30 Hz",
-            args.image_rate
-        );
-    }
-    let rate = specs[0].rate_hz;
-    let image_every = (rate / args.image_rate).round().max(1.0) as u64;
+    let image_every = image_every(args.image_rate, specs[0].rate_hz)?;
     // The plant's own kinematics: the cameras picture the real arm.
     let plant_model = Model::from_params(plant.clone())
         .map_err(|e| anyhow::anyhow!("the plant's kinematics: {e}"))?;
@@ -142,10 +137,19 @@ fn start_cameras(
         specs,
         puma_vision::VisualScene::default_table(),
         plant_model,
-        truth,
+        crate::camera_node::JointSource::Truth(truth),
         image_every,
+        &crate::split_injections(&args.inject).1,
     )?;
     Ok(Some(node))
+}
+
+/// `--image-rate`'s frames between images at `rate_hz`.
+fn image_every(image_rate: f64, rate_hz: f64) -> anyhow::Result<u64> {
+    if !(image_rate.is_finite() && (0.1..=30.0).contains(&image_rate)) {
+        anyhow::bail!("--image-rate {image_rate}: must be between 0.1 and 30 Hz");
+    }
+    Ok((rate_hz / image_rate).round().max(1.0) as u64)
 }
 
 fn finish_cameras(cameras: Option<crate::camera_node::CameraNode>) -> anyhow::Result<()> {
@@ -243,7 +247,7 @@ fn start_arm(
         SimOptions {
             seed: args.seed,
             pacing: crate::servo_cmd::plant_pacing(true, args.wall_clock_plant),
-            faults: args.inject.clone(),
+            faults: crate::split_injections(&args.inject).0,
             tool,
             scene,
             ..SimOptions::default()
@@ -415,6 +419,150 @@ pub fn task_node(
     wait_for_stop(net)?;
     drop(_tasks);
     report_refused_detections(&camera_feed);
+    puma_net::close_session(session);
+    Ok(())
+}
+
+/// `puma node camera`'s own options.
+#[derive(clap::Args, Debug, Clone)]
+pub struct CameraArgs {
+    /// The simulated cameras, comma-separated (`hand`, `fixed`), picturing the arm from its
+    /// published state; ignored with `--images`.
+    #[arg(long, default_value = "hand")]
+    pub cameras: String,
+    /// Seed of the simulated cameras' hidden truth and noise: the control node's `--seed`
+    /// gives the cameras `puma serve` would run.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// How often each camera publishes its image for viewers (Hz).
+    #[arg(long, default_value_t = 5.0)]
+    pub image_rate: f64,
+    /// A folder of image files (PNG, 8-bit grey or colour, sorted by name) to detect in
+    /// instead of simulated cameras: a lab's own camera's frames.
+    #[arg(long, value_name = "DIR")]
+    pub images: Option<PathBuf>,
+    /// The camera's name on the network with `--images`.
+    #[arg(long, default_value = "files")]
+    pub name: String,
+    /// Frames per second with `--images` (their stamps are frame / rate on the node's clock).
+    #[arg(long, default_value_t = 30.0)]
+    pub rate: f64,
+    /// The intrinsics of the camera the files come from, `fx,fy,cx,cy` (px, pixel centres at
+    /// integers; no distortion): the tags' poses go through them. Default the nominal camera
+    /// (60 deg field of view) at the files' size.
+    #[arg(long, value_name = "FX,FY,CX,CY", value_parser = parse_intrinsics)]
+    pub intrinsics: Option<[f64; 4]>,
+    /// The printed tags' black square (m), for their poses, with `--images`.
+    #[arg(long, value_name = "M", default_value_t = 0.08)]
+    pub tag_size: f64,
+    /// Faults of the simulated cameras: `camera-freeze@T`, `camera-drop@T`,
+    /// `target-occluded@T[:D]` (arm clock). Repeatable.
+    #[arg(long, value_name = "FAULT", value_parser = crate::parse_injection)]
+    pub inject: Vec<crate::Injection>,
+}
+
+/// `--intrinsics fx,fy,cx,cy`: four finite numbers, the focal lengths positive.
+fn parse_intrinsics(text: &str) -> Result<[f64; 4], String> {
+    let values: Vec<f64> = text
+        .split(',')
+        .map(|v| v.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|e| format!("{text:?}: {e}; expected fx,fy,cx,cy in px"))?;
+    let [fx, fy, cx, cy] = values[..] else {
+        return Err(format!("{text:?}: expected four numbers fx,fy,cx,cy"));
+    };
+    if !(fx.is_finite() && fy.is_finite() && fx > 0.0 && fy > 0.0) {
+        return Err(format!(
+            "{text:?}: the focal lengths must be finite and positive"
+        ));
+    }
+    if !(cx.is_finite() && cy.is_finite()) {
+        return Err(format!("{text:?}: the principal point must be finite"));
+    }
+    Ok([fx, fy, cx, cy])
+}
+
+/// `puma node camera`: simulated cameras picturing the arm from its published state (another
+/// machine's camera node), or the detector on a folder of image files.
+pub fn camera_node(plant: &ArmParams, net: &NetArgs, args: &CameraArgs) -> anyhow::Result<()> {
+    use puma_net::zenoh::Wait as _;
+    let keys = Keys::new(&net.arm)?;
+    let (arm_faults, vision_faults) = crate::split_injections(&args.inject);
+    if let Some(f) = arm_faults.first() {
+        anyhow::bail!("--inject {f:?}: an arm fault; inject it into the control node");
+    }
+    let session = open_session(&net_options(net, false))?;
+    if let Some(dir) = &args.images {
+        let node = crate::camera_node::FileCameraNode::spawn(
+            &session,
+            &keys,
+            &args.name,
+            dir,
+            args.rate,
+            image_every(args.image_rate, args.rate)?,
+            args.intrinsics,
+            args.tag_size,
+        )?;
+        eprintln!(
+            "puma node camera: {} images from {} at {} Hz on {}",
+            node.frames(),
+            dir.display(),
+            args.rate,
+            keys.camera_detections(&args.name)
+        );
+        wait_for_stop(net)?;
+        let summary = node.shutdown()?;
+        eprintln!("puma node camera: {}", serde_json::to_string(&summary)?);
+        puma_net::close_session(session);
+        return Ok(());
+    }
+    let specs = named_cameras(&args.cameras, args.seed)?;
+    anyhow::ensure!(
+        !specs.is_empty(),
+        "--cameras {}: no camera named",
+        args.cameras
+    );
+    let image_every = image_every(args.image_rate, specs[0].rate_hz)?;
+    // The arm's joint angles from its state, as they arrive.
+    let (tx, rx) = std::sync::mpsc::channel();
+    let state_key = keys.state();
+    let tx = std::sync::Mutex::new(tx);
+    let _state = session
+        .declare_subscriber(&state_key)
+        .callback(move |sample| {
+            if let Ok(s) =
+                serde_json::from_slice::<puma_tasks::wire::ArmState>(&sample.payload().to_bytes())
+            {
+                if s.t_s.is_finite() && s.q_rad.iter().all(|v| v.is_finite()) {
+                    let _ = tx
+                        .lock()
+                        .unwrap_or_else(|e| e.into_inner())
+                        .send((s.t_s, s.q_rad));
+                }
+            }
+        })
+        .wait()
+        .map_err(|e| anyhow::anyhow!("subscribing to {state_key}: {e}"))?;
+    let plant_model = Model::from_params(plant.clone())
+        .map_err(|e| anyhow::anyhow!("the plant's kinematics: {e}"))?;
+    let names: Vec<String> = specs.iter().map(|s| s.name.clone()).collect();
+    let node = crate::camera_node::CameraNode::spawn_simulated(
+        &session,
+        &keys,
+        specs,
+        puma_vision::VisualScene::default_table(),
+        plant_model,
+        crate::camera_node::JointSource::States(rx),
+        image_every,
+        &vision_faults,
+    )?;
+    eprintln!(
+        "puma node camera: {} from the arm's state on {}",
+        names.join(", "),
+        state_key
+    );
+    wait_for_stop(net)?;
+    finish_cameras(Some(node))?;
     puma_net::close_session(session);
     Ok(())
 }

@@ -984,3 +984,215 @@ fn puma_serves_cameras_whose_images_and_detections_agree() {
     assert_eq!(hand[0]["version"], 1);
     assert!(hand[0]["tags"].is_array());
 }
+
+/// Joint angles putting the hand camera's nominal mount `offset` (in the goal camera's frame)
+/// from its goal: 0.4 m above the table's tag, looking down.
+fn hand_camera_joints(offset: &puma_model::Pose) -> Vec<f64> {
+    use puma_model::{JointVector, Model, Pose};
+    let tag = puma_vision::VisualScene::default_table().tags[0].base_from_tag;
+    let goal = tag * Pose::translation(0.0, 0.0, 0.4).inverse();
+    let flange = goal * offset * puma_vision::CameraSpec::hand(0).mount.pose().inverse();
+    let q = Model::puma560()
+        .ik_nearest(&flange, &JointVector::new(0.4, 0.8, 3.0, 0.0, 0.6, 0.0))
+        .unwrap()
+        .q;
+    q.iter().copied().collect()
+}
+
+#[test]
+fn a_camera_node_of_its_own_serves_the_visual_servo_and_killing_it_mid_servo_stops_the_arm() {
+    use nalgebra::{Rotation3, Translation3, Unit, Vector3};
+    let _h = harness();
+    let control_ep = format!("tcp/127.0.0.1:{}", free_port());
+    let _control = puma(
+        "puma node control",
+        &[
+            "node",
+            "control",
+            "--cameras",
+            "none",
+            "--controller",
+            "ct-full",
+            "--listen",
+            &control_ep,
+        ],
+    );
+    let camera_args = [
+        "node",
+        "camera",
+        "--cameras",
+        "hand",
+        "--connect",
+        &control_ep,
+    ];
+    let camera = puma("puma node camera", &camera_args);
+    let _task_node = puma(
+        "puma node task",
+        &["node", "task", "--serve-plan", "--connect", &control_ep],
+    );
+    let s = session(std::slice::from_ref(&control_ep), None);
+    let watch = StateWatch::new(&s, "puma560");
+    watch.wait_for("the control node's state", Duration::from_secs(30), |_| {
+        true
+    });
+    assert_eq!(task_when_up(&s, "calibrate", json!({}), 120)["ok"], true);
+    // 0.1 m and 20 deg from the goal, as the scenario's start.
+    let offset = puma_model::Pose::from_parts(
+        Translation3::from(Vector3::new(0.06, -0.05, -0.06).normalize() * 0.1),
+        Rotation3::from_axis_angle(
+            &Unit::new_normalize(Vector3::new(0.3, -0.25, 1.0)),
+            20f64.to_radians(),
+        ),
+    );
+    let start = hand_camera_joints(&offset);
+    let to_start = || {
+        let r = task(
+            &s,
+            "move",
+            json!({"joint_rad": start, "speed_fraction": 0.4}),
+            60,
+        );
+        assert_eq!(r["ok"], true, "{r}");
+    };
+    to_start();
+    // Through the renderer and the detector of another process, over the network. The data
+    // limit is 0.3 s here, not the default 0.1: this test's nodes are debug builds sharing two
+    // cores (the camera node alone takes most of one), and their frames reach the task node
+    // 60-100 ms after their exposure (40 ms of it the camera's own latency).
+    let limit_s = 0.3;
+    let r = task(
+        &s,
+        "visual-servo",
+        json!({"law": "ibvs", "max_data_age_s": limit_s}),
+        60,
+    );
+    assert_eq!(r["ok"], true, "{r}");
+    let v = &r["vision"];
+    assert_eq!(v["ended"], "converged", "{r}");
+    assert_eq!(v["controller"], "ct-full");
+    assert!(v["final_corner_error_px"].as_f64().unwrap() < 1.0, "{r}");
+    // The simulated camera's truth rides along: the true camera within a centimetre of its
+    // goal relative to the tag.
+    assert!(v["final_position_error_mm"].as_f64().unwrap() < 10.0, "{r}");
+    assert!(v["max_data_age_s"].as_f64().unwrap() <= limit_s, "{r}");
+    assert_eq!(r["final_state"], "holding");
+
+    // The camera node killed mid-servo: no motion on data older than the limit; the arm stops.
+    to_start();
+    let servo = {
+        let s = s.clone();
+        std::thread::spawn(move || task(&s, "visual-servo", json!({"max_data_age_s": limit_s}), 60))
+    };
+    watch.wait_for("the stream", Duration::from_secs(20), |v| {
+        v["state"] == "streaming"
+    });
+    std::thread::sleep(Duration::from_millis(700));
+    camera.kill();
+    let stopped = watch.wait_for("the stop", Duration::from_secs(10), |v| {
+        v["state"] == "holding"
+    });
+    let r = servo.join().unwrap();
+    assert_eq!(r["ok"], false, "{r}");
+    assert_eq!(r["error"]["code"], "fault", "{r}");
+    // With no more frames no more twists are streamed, and the control node's stream dead-man
+    // (0.1 s) stops the arm before the task's own data limit runs out: the task sees the arm
+    // leave the stream and says so.
+    let v = &r["vision"];
+    assert_eq!(v["ended"], "stream-ended", "{r}");
+    assert_eq!(
+        stopped["motion"]["stop_cause"], "deadman-timeout",
+        "{stopped}"
+    );
+    assert_eq!(stopped["motion"]["active"], false, "{stopped}");
+}
+
+#[test]
+fn a_camera_node_detects_in_a_folder_of_image_files_and_skips_an_unreadable_one() {
+    let _h = harness();
+    let dir = std::env::temp_dir().join(format!("puma-files-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    // Frames of the fixed camera (its view does not depend on the arm), written as PNG; one
+    // file among them is not an image.
+    let scene = puma_vision::VisualScene::default_table();
+    let mut sim = puma_vision::SimulatedCamera::new(puma_vision::CameraSpec::fixed(3)).unwrap();
+    let truth_pose = sim
+        .true_mount()
+        .base_from_camera(&puma_model::Pose::identity())
+        .inverse()
+        * scene.tags[0].base_from_tag;
+    let truth = scene.tags[0]
+        .tag
+        .corner_pixels(sim.true_camera(), &truth_pose)
+        .unwrap();
+    for (k, name) in ["a.png", "b.png", "c.png", "d.png"].iter().enumerate() {
+        let path = dir.join(name);
+        if *name == "c.png" {
+            std::fs::write(&path, b"not a png").unwrap();
+            continue;
+        }
+        let frame = sim
+            .capture(k as u64, &scene, |_| Some(puma_model::Pose::identity()))
+            .unwrap();
+        let file = std::fs::File::create(&path).unwrap();
+        let mut encoder = png::Encoder::new(file, 640, 480);
+        encoder.set_color(png::ColorType::Grayscale);
+        encoder.set_depth(png::BitDepth::Eight);
+        let mut writer = encoder.write_header().unwrap();
+        writer.write_image_data(&frame.image.pixels).unwrap();
+    }
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let node = puma(
+        "puma node camera --images",
+        &[
+            "node",
+            "camera",
+            "--images",
+            dir.to_str().unwrap(),
+            "--name",
+            "lab",
+            "--rate",
+            "2",
+            "--listen",
+            &endpoint,
+        ],
+    );
+    let s = session(std::slice::from_ref(&endpoint), None);
+    let seen: Arc<Mutex<Vec<Value>>> = Arc::default();
+    let sink = seen.clone();
+    let _sub = s
+        .declare_subscriber("puma/puma560/sensors/camera/lab/detections")
+        .callback(move |sample| {
+            let v: Value = serde_json::from_slice(&sample.payload().to_bytes()).unwrap();
+            sink.lock().unwrap().push(v);
+        })
+        .wait()
+        .unwrap();
+    let started = Instant::now();
+    while !seen.lock().unwrap().iter().any(|d| d["frame"] == 3) {
+        assert!(
+            started.elapsed() < Duration::from_secs(60),
+            "{:?}",
+            seen.lock().unwrap()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let Finished { stderr, .. } = node.terminate(Duration::from_secs(30));
+    assert!(
+        stderr.contains("c.png"),
+        "the unreadable file is named: {stderr}"
+    );
+    for d in seen.lock().unwrap().iter() {
+        // Frame k is the k-th file, stamped k / rate.
+        let k = d["frame"].as_u64().unwrap();
+        assert_ne!(k, 2, "the unreadable file published nothing");
+        assert!((d["stamp_s"].as_f64().unwrap() - k as f64 / 2.0).abs() < 1e-12);
+        let tag = &d["tags"][0];
+        assert_eq!(tag["id"], 0, "{d}");
+        for (c, t) in tag["corners_px"].as_array().unwrap().iter().zip(&truth) {
+            let (u, v) = (c[0].as_f64().unwrap(), c[1].as_f64().unwrap());
+            assert!((u - t.x).hypot(v - t.y) < 0.6, "{c} against {t:?}");
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -53,6 +53,7 @@ impl ExperimentOptions {
             plant: ArmParams::puma560(),
             controllers: CONTROLLERS.iter().map(|s| s.to_string()).collect(),
             faults: Vec::new(),
+            vision_faults: Vec::new(),
             figures: true,
             progress: false,
         }
@@ -110,6 +111,9 @@ pub struct ExperimentOptions {
     pub controllers: Vec<String>,
     /// Simulator faults injected into every controller's run (times since power-on).
     pub faults: Vec<FaultSpec>,
+    /// Vision faults injected into the `visual-servo` scenario (a camera frozen or dropped
+    /// out, the target occluded), at seconds of the arm's clock since power-on.
+    pub vision_faults: Vec<puma_vision::VisionFault>,
     /// Write figures.
     pub figures: bool,
     /// Show a progress bar.

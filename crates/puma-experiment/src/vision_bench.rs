@@ -73,21 +73,8 @@ pub struct VisionBench {
     last_delivered: Option<Frame>,
 }
 
-/// A camera fault the bench can inject.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum CameraFault {
-    /// From this time on, the camera delivers its last frame again and again (a stuck driver):
-    /// the same frame number and stamp.
-    Freeze {
-        /// From (s).
-        from_s: f64,
-    },
-    /// From this time on, no frame arrives (a cable pulled, a node dead).
-    Drop {
-        /// From (s).
-        from_s: f64,
-    },
-}
+/// The camera faults the bench injects.
+pub use puma_vision::CameraFault;
 
 impl VisionBench {
     /// The bench around a loop already made (not yet calibrated).

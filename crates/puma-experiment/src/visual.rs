@@ -23,7 +23,7 @@ use puma_sim::Pacing;
 use puma_vision::{
     refine_eye_in_hand, solve_eye_in_hand, stations_around, CameraSpec, CornerStation, Decision,
     HandEyeStation, InteractionChoice, PbvsFormulation, PinholeCamera, RefineOptions, Sighting,
-    SimulatedCamera, TargetMotion, VisualLaw, VisualScene, VisualServoController,
+    SimulatedCamera, TargetMotion, VisionFault, VisualLaw, VisualScene, VisualServoController,
     VisualServoSettings,
 };
 use serde::Serialize;
@@ -610,6 +610,20 @@ pub fn set_up(options: &ExperimentOptions, log_dir: Option<&Path>) -> anyhow::Re
     );
     let camera = SimulatedCamera::new(spec)?;
     let mut bench = VisionBench::new(servo, camera, scene)?;
+    for fault in &options.vision_faults {
+        match fault {
+            VisionFault::Camera(f) => {
+                anyhow::ensure!(
+                    bench.camera_fault.is_none(),
+                    "one camera fault at a time: {f:?} after {:?}",
+                    bench.camera_fault
+                );
+                bench.camera_fault = Some(*f);
+            }
+            VisionFault::Occlusion(interval) => bench.scene.occlusions.push(*interval),
+        }
+    }
+    bench.scene.validate()?;
     bench.idle(0.1)?;
     Ok(VisionSetup {
         bench,

@@ -63,6 +63,25 @@ pub struct PinholeCamera {
 }
 
 impl PinholeCamera {
+    /// The same camera read out at `width` x `height` (binned or scaled): focal lengths and
+    /// principal point scaled with the pixels (pixel centres at integers), the distortion, in
+    /// normalised coordinates, unchanged.
+    pub fn resized(&self, width: usize, height: usize) -> Self {
+        let (sx, sy) = (
+            width as f64 / self.width as f64,
+            height as f64 / self.height as f64,
+        );
+        Self {
+            width,
+            height,
+            fx: self.fx * sx,
+            fy: self.fy * sy,
+            cx: (self.cx + 0.5) * sx - 0.5,
+            cy: (self.cy + 0.5) * sy - 0.5,
+            distortion: self.distortion,
+        }
+    }
+
     /// The project's nominal camera: 640 x 480, a 60 deg horizontal field of view (fx = fy =
     /// 554.3 px, a common fixed-focus industrial camera's 6 mm lens on a 1/3" sensor), the
     /// principal point at the centre and a mild barrel distortion (k1 = -0.10, k2 = 0.02,

@@ -46,6 +46,11 @@ impl TagDetector {
         Ok(Self { decoder, size })
     }
 
+    /// The frame size it detects in (width, height).
+    pub fn size(&self) -> (usize, usize) {
+        (self.size.width, self.size.height)
+    }
+
     /// The tags in `frame`.
     pub fn detect(&mut self, frame: &GrayImage) -> Result<Vec<TagDetection>, VisionError> {
         if frame.width != self.size.width || frame.height != self.size.height {

@@ -4,6 +4,8 @@
 //! external sensors:
 //!
 //! * [`camera`]: the pinhole camera with Brown–Conrady distortion ([`PinholeCamera`]);
+//! * [`camera_fault`]: the vision faults a simulation injects: a camera frozen or dropped out,
+//!   the target occluded ([`VisionFault`]);
 //! * [`tag`]: the AprilTag tag36h11 target as printed ([`AprilTag`]);
 //! * [`render`]: the simulated camera's frames, drawn through its own lens model with
 //!   anti-aliased edges ([`Renderer`]);
@@ -36,6 +38,7 @@
 #![deny(missing_docs)]
 
 pub mod camera;
+pub mod camera_fault;
 #[cfg(feature = "detector")]
 pub mod detect;
 pub mod hand_eye;
@@ -52,6 +55,7 @@ pub mod tag;
 pub mod visual_servo;
 
 pub use camera::{Distortion, PinholeCamera};
+pub use camera_fault::{parse_vision_fault, CameraFault, VisionFault};
 #[cfg(feature = "detector")]
 pub use detect::{TagDetection, TagDetector};
 pub use hand_eye::refine::{

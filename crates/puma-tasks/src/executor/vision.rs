@@ -326,6 +326,7 @@ impl Worker {
             tool_in_flange_m: self.model.tool().translation.vector,
             stop_when_converged: !tracking,
             follow_target_motion: tracking,
+            max_data_age_s: task.max_data_age_s,
             ..VisualServoSettings::default()
         };
         let mut controller = VisualServoController::new(
@@ -340,6 +341,10 @@ impl Worker {
         self.release_force()?;
         self.settle()?;
         let mut history = JointHistory::default();
+        // The servo starts with a frame in hand whose exposure the history covers: the joints
+        // at its stamp are known (a frame exposed before the history began is of no use).
+        let watching_from = self.poll_into(&mut history)?.t_s;
+        self.next_frame(&camera.name, watching_from, &mut history)?;
         let start = self.poll_into(&mut history)?;
         let start_s = start.t_s;
         controller.start(start_s);
@@ -352,6 +357,7 @@ impl Worker {
         let mut latency = (0.0, 0u64);
         let mut max_data_age_s: f64 = 0.0;
         let mut streamed = false;
+        let mut seen_streaming = false;
         let mut under_since_s: Option<f64> = None;
         let mut lags = Vec::new();
         let mut last_errors = None;
@@ -368,7 +374,10 @@ impl Worker {
             if matches!(s.state.as_str(), "fault" | "emergency-stop") {
                 break "fault";
             }
-            if streamed && s.state != "streaming" {
+            // Over the network the stream starts a state or two after the first command: it
+            // has ended only once it was seen running.
+            seen_streaming |= s.state == "streaming";
+            if seen_streaming && s.state != "streaming" {
                 break "stream-ended";
             }
             for v in s.qd_rad_s {

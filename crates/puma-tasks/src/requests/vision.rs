@@ -82,6 +82,10 @@ pub struct VisualServoTask {
     pub max_angular_rad_s: f64,
     /// The hand-eye transform used (default `calibrated`).
     pub mount: MountChoice,
+    /// The oldest frame that may move the arm (s from its exposure, (0, 0.5]; default 0.1):
+    /// older data, or none for this long, stops the arm. A camera with more latency, or a
+    /// slower network, needs more.
+    pub max_data_age_s: f64,
 }
 
 #[derive(Deserialize)]
@@ -135,6 +139,8 @@ struct VisualServoBody {
     max_angular_rad_s: Option<f64>,
     #[serde(default)]
     mount: Option<MountChoice>,
+    #[serde(default)]
+    max_data_age_s: Option<f64>,
 }
 
 fn camera_name(name: Option<String>) -> Result<String, TaskError> {
@@ -264,6 +270,7 @@ pub(super) fn parse_visual_servo(
         max_linear_m_s: in_range("max_linear_m_s", b.max_linear_m_s, 0.15, 0.0, 0.5)?,
         max_angular_rad_s: in_range("max_angular_rad_s", b.max_angular_rad_s, 0.6, 0.0, 1.5)?,
         mount: b.mount.unwrap_or(MountChoice::Calibrated),
+        max_data_age_s: in_range("max_data_age_s", b.max_data_age_s, 0.1, 0.0, 0.5)?,
     })
 }
 
