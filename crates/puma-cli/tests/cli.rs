@@ -343,3 +343,42 @@ fn every_command_that_moves_the_arm_takes_inject() {
         );
     }
 }
+
+#[test]
+fn vision_faults_are_refused_where_no_camera_runs_and_bad_ones_are_named() {
+    // The paper's scenario has no camera.
+    let out = puma_raw(
+        &["experiment", "--inject", "camera-drop@1", "--no-figures"],
+        "",
+    );
+    assert_eq!(out.code(), 2, "{}", out.stderr);
+    assert!(
+        out.stderr
+            .contains("only --scenario visual-servo has cameras"),
+        "{}",
+        out.stderr
+    );
+    // A vision fault with a bad time, named with the flag's text.
+    let out = puma_raw(&["serve", "--inject", "target-occluded@1:-2"], "");
+    assert_eq!(out.code(), 2, "{}", out.stderr);
+    assert!(
+        out.stderr.contains("target-occluded@1:-2") && out.stderr.contains("duration"),
+        "{}",
+        out.stderr
+    );
+    // An arm fault belongs to the control node, not to a camera node.
+    let out = puma_raw(&["node", "camera", "--inject", "estop@1"], "");
+    assert_eq!(out.code(), 2, "{}", out.stderr);
+    assert!(out.stderr.contains("an arm fault"), "{}", out.stderr);
+    // A camera node's intrinsics must be four finite numbers.
+    let out = puma_raw(
+        &["node", "camera", "--images", ".", "--intrinsics", "1,2,3"],
+        "",
+    );
+    assert_eq!(out.code(), 2, "{}", out.stderr);
+    assert!(
+        out.stderr.contains("expected four numbers"),
+        "{}",
+        out.stderr
+    );
+}

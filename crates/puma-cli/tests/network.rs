@@ -1196,3 +1196,69 @@ fn a_camera_node_detects_in_a_folder_of_image_files_and_skips_an_unreadable_one(
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn injected_camera_faults_freeze_and_blind_the_served_cameras() {
+    let _h = harness();
+    let (endpoint, _server) = serve(
+        "puma serve with camera faults",
+        &[
+            "--cameras",
+            "fixed",
+            "--inject",
+            "target-occluded@1:0.5",
+            "--inject",
+            "camera-freeze@2",
+        ],
+    );
+    let s = session(std::slice::from_ref(&endpoint), None);
+    let seen: Arc<Mutex<Vec<Value>>> = Arc::default();
+    let sink = seen.clone();
+    let watch = StateWatch::new(&s, "puma560");
+    let _sub = s
+        .declare_subscriber("puma/puma560/sensors/camera/fixed/detections")
+        .callback(move |sample| {
+            let v: Value = serde_json::from_slice(&sample.payload().to_bytes()).unwrap();
+            sink.lock().unwrap().push(v);
+        })
+        .wait()
+        .unwrap();
+    // Until the arm's clock is well past the freeze.
+    watch.wait_for("3 s of arm time", Duration::from_secs(240), |v| {
+        v["t_s"].as_f64().unwrap() > 3.0
+    });
+    std::thread::sleep(Duration::from_millis(500));
+    let seen = seen.lock().unwrap().clone();
+    let stamp = |d: &Value| d["stamp_s"].as_f64().unwrap();
+    let before: Vec<&Value> = seen.iter().filter(|d| stamp(d) < 2.0).collect();
+    assert!(
+        !before.is_empty(),
+        "frames before the freeze: {}",
+        seen.len()
+    );
+    for d in &before {
+        let occluded = (1.0..1.5).contains(&stamp(d));
+        assert_eq!(
+            d["tags"].as_array().unwrap().is_empty(),
+            occluded,
+            "the tag is hidden exactly while occluded: {d}"
+        );
+    }
+    // From the freeze on every message is the last one before it, again and again: the
+    // first repeated frame number marks it (the node may have dropped frames before).
+    let first_repeat = seen
+        .windows(2)
+        .position(|w| w[0]["frame"] == w[1]["frame"])
+        .expect("a frozen camera repeats its last message");
+    let frozen = &seen[first_repeat..];
+    assert!(
+        frozen.len() > 10,
+        "{} messages after the freeze",
+        frozen.len()
+    );
+    for d in frozen {
+        assert_eq!(d["frame"], frozen[0]["frame"], "{d}");
+        assert!(stamp(d) < 2.0, "{d}");
+    }
+    assert!(seen[..first_repeat].iter().all(|d| stamp(d) < 2.0));
+}

@@ -133,13 +133,17 @@ impl DetectionsMessage {
                     tag.corners_px
                 )));
             }
+            let at = |field: &str, e: VisionError| {
+                VisionError::Message(match e {
+                    VisionError::Message(m) => format!("tags[{k}].{field}: {m}"),
+                    other => format!("tags[{k}].{field}: {other}"),
+                })
+            };
             tag.pose_camera
                 .to_pose()
-                .map_err(|e| VisionError::Message(format!("tags[{k}].pose_camera: {e}")))?;
+                .map_err(|e| at("pose_camera", e))?;
             if let Some(t) = &tag.true_pose_camera {
-                t.to_pose().map_err(|e| {
-                    VisionError::Message(format!("tags[{k}].true_pose_camera: {e}"))
-                })?;
+                t.to_pose().map_err(|e| at("true_pose_camera", e))?;
             }
             if !(tag.reprojection_error_px.is_finite() && tag.reprojection_error_px >= 0.0) {
                 return Err(VisionError::Message(format!(
