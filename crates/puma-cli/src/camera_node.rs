@@ -113,9 +113,36 @@ fn image_encoder(
 }
 
 /// The running node.
-pub struct CameraNode {
+pub struct CameraNode(NodeThread<CameraNodeSummary>);
+
+/// A node's worker thread with its stop flag: stopped and joined on `shutdown` or drop.
+struct NodeThread<T: Default> {
     stop: Arc<AtomicBool>,
-    thread: Option<JoinHandle<anyhow::Result<CameraNodeSummary>>>,
+    thread: Option<JoinHandle<anyhow::Result<T>>>,
+    /// What the thread is, for the error when it panicked.
+    what: &'static str,
+}
+
+impl<T: Default> NodeThread<T> {
+    /// Stops the thread and returns what it reported.
+    fn shutdown(mut self) -> anyhow::Result<T> {
+        self.stop.store(true, Ordering::Relaxed);
+        match self.thread.take() {
+            Some(t) => t
+                .join()
+                .map_err(|_| anyhow::anyhow!("the {} panicked", self.what))?,
+            None => Ok(T::default()),
+        }
+    }
+}
+
+impl<T: Default> Drop for NodeThread<T> {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(t) = self.thread.take() {
+            let _ = t.join();
+        }
+    }
 }
 
 struct Camera {
@@ -368,30 +395,16 @@ impl CameraNode {
                 Ok(summary)
             })
             .context("starting the camera thread")?;
-        Ok(Self {
+        Ok(Self(NodeThread {
             stop,
             thread: Some(thread),
-        })
+            what: "camera thread",
+        }))
     }
 
     /// Stops the node and reports.
-    pub fn shutdown(mut self) -> anyhow::Result<CameraNodeSummary> {
-        self.stop.store(true, Ordering::Relaxed);
-        match self.thread.take() {
-            Some(t) => t
-                .join()
-                .map_err(|_| anyhow::anyhow!("the camera thread panicked"))?,
-            None => Ok(CameraNodeSummary::default()),
-        }
-    }
-}
-
-impl Drop for CameraNode {
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
+    pub fn shutdown(self) -> anyhow::Result<CameraNodeSummary> {
+        self.0.shutdown()
     }
 }
 
@@ -466,9 +479,8 @@ pub struct FileNodeSummary {
 /// nominal camera scaled to the files' size) for tags of `tag_size_m`. Runs through the files
 /// once.
 pub struct FileCameraNode {
-    stop: Arc<AtomicBool>,
+    worker: NodeThread<FileNodeSummary>,
     frames: usize,
-    thread: Option<JoinHandle<anyhow::Result<FileNodeSummary>>>,
 }
 
 impl FileCameraNode {
@@ -589,9 +601,12 @@ impl FileCameraNode {
             })
             .context("starting the file camera's thread")?;
         Ok(Self {
-            stop,
+            worker: NodeThread {
+                stop,
+                thread: Some(thread),
+                what: "file camera's thread",
+            },
             frames,
-            thread: Some(thread),
         })
     }
 
@@ -601,22 +616,7 @@ impl FileCameraNode {
     }
 
     /// Stops it (if still publishing) and reports.
-    pub fn shutdown(mut self) -> anyhow::Result<FileNodeSummary> {
-        self.stop.store(true, Ordering::Relaxed);
-        match self.thread.take() {
-            Some(t) => t
-                .join()
-                .map_err(|_| anyhow::anyhow!("the file camera's thread panicked"))?,
-            None => Ok(FileNodeSummary::default()),
-        }
-    }
-}
-
-impl Drop for FileCameraNode {
-    fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
-        if let Some(t) = self.thread.take() {
-            let _ = t.join();
-        }
+    pub fn shutdown(self) -> anyhow::Result<FileNodeSummary> {
+        self.worker.shutdown()
     }
 }
