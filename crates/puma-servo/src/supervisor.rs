@@ -388,10 +388,18 @@ impl Supervisor {
                 });
             }
         }
+        // Relative rounding allowed on the jerk check's limit.
+        const JERK_ROUNDING: f64 = 1e-9;
         if let Some(last) = self.last_setpoint_qdd {
             for i in 0..N_JOINTS {
                 let step = (o.setpoint.qdd[i] - last[i]).abs();
-                if exceeds(step, l.max_acceleration_step_rad_s2[i]) {
+                // A generator that steps by exactly the limit (the stream's stop reversing an
+                // acceleration at the stream's limit) lands on it to rounding: a step within
+                // JERK_ROUNDING of the limit is the limit.
+                if exceeds(
+                    step,
+                    l.max_acceleration_step_rad_s2[i] * (1.0 + JERK_ROUNDING),
+                ) {
                     found.push(FaultReason::SetpointJerk {
                         joint: i + 1,
                         value_rad_s2: step,
