@@ -89,16 +89,7 @@ fn image_encoder(
         .spawn(move || -> anyhow::Result<u64> {
             let mut failed = 0;
             for (key, frame) in rx {
-                let image = ImageMessage {
-                    version: CAMERA_API_VERSION,
-                    frame: frame.frame,
-                    stamp_s: frame.stamp_s,
-                    width: frame.image.width,
-                    height: frame.image.height,
-                    encoding: "png".into(),
-                    data_base64: base64::engine::general_purpose::STANDARD
-                        .encode(encode_png(&frame.image)?),
-                };
+                let image = image_message(&frame)?;
                 if let Err(e) = session.put(&key, serde_json::to_string(&image)?).wait() {
                     if failed == 0 {
                         eprintln!("puma cameras: publishing on {key}: {e}");
@@ -175,6 +166,19 @@ pub fn encode_png(image: &GrayImage) -> anyhow::Result<Vec<u8>> {
             .context("PNG image data")?;
     }
     Ok(out)
+}
+
+/// The image message of one frame: PNG, base64.
+pub fn image_message(frame: &Frame) -> anyhow::Result<ImageMessage> {
+    Ok(ImageMessage {
+        version: CAMERA_API_VERSION,
+        frame: frame.frame,
+        stamp_s: frame.stamp_s,
+        width: frame.image.width,
+        height: frame.image.height,
+        encoding: "png".into(),
+        data_base64: base64::engine::general_purpose::STANDARD.encode(encode_png(&frame.image)?),
+    })
 }
 
 /// The detections message of one frame: every tag the detector found, its pose through
@@ -580,16 +584,7 @@ impl FileCameraNode {
                         .map_err(|e| anyhow::anyhow!("publishing on {detections_key}: {e}"))?;
                     summary.published += 1;
                     if frame.frame.is_multiple_of(image_every) {
-                        let image = ImageMessage {
-                            version: CAMERA_API_VERSION,
-                            frame: frame.frame,
-                            stamp_s: frame.stamp_s,
-                            width: frame.image.width,
-                            height: frame.image.height,
-                            encoding: "png".into(),
-                            data_base64: base64::engine::general_purpose::STANDARD
-                                .encode(encode_png(&frame.image)?),
-                        };
+                        let image = image_message(&frame)?;
                         session
                             .put(&image_key, serde_json::to_string(&image)?)
                             .wait()

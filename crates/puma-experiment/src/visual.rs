@@ -21,10 +21,10 @@ use puma_model::{JointVector, Model, Pose};
 use puma_servo::{Command, LogFiles, ServoConfig, ServoLoop, ServoState};
 use puma_sim::Pacing;
 use puma_vision::{
-    refine_eye_in_hand, solve_eye_in_hand, stations_around, CameraSpec, CornerStation, Decision,
-    HandEyeStation, InteractionChoice, PbvsFormulation, PinholeCamera, RefineOptions, Sighting,
-    SimulatedCamera, TargetMotion, VisionFault, VisualLaw, VisualScene, VisualServoController,
-    VisualServoSettings,
+    camera_pose_error, refine_eye_in_hand, solve_eye_in_hand, stations_around, CameraSpec,
+    CornerStation, Decision, HandEyeStation, InteractionChoice, PbvsFormulation, PinholeCamera,
+    RefineOptions, Sighting, SimulatedCamera, TargetMotion, VisionFault, VisualLaw, VisualScene,
+    VisualServoController, VisualServoSettings,
 };
 use serde::Serialize;
 
@@ -498,17 +498,8 @@ pub fn servo_run(
     let camera_true = bench.camera.true_mount().base_from_camera(&flange);
     let tag = bench.scene.tags[0].base_from_tag_at(end);
     let camera_from_tag = camera_true.inverse() * tag;
-    let desired = desired_camera_from_tag();
-    // The camera's pose error, expressed as where the camera is against where it should be
-    // relative to the tag.
-    let actual_tag_from_camera = camera_from_tag.inverse();
-    let desired_tag_from_camera = desired.inverse();
-    let final_position_error_mm = (actual_tag_from_camera.translation.vector
-        - desired_tag_from_camera.translation.vector)
-        .norm()
-        * 1e3;
-    let final_rotation_error_deg =
-        angle_between(&camera_from_tag.rotation, &desired.rotation).to_degrees();
+    let (final_position_error_mm, final_rotation_error_deg) =
+        camera_pose_error(&camera_from_tag, &desired_camera_from_tag());
     // The convergence time: the start of the last stretch under the threshold.
     let threshold = controller.settings().threshold_px;
     let mut convergence_s = None;

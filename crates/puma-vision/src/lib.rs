@@ -75,7 +75,8 @@ pub use render::{Renderer, Shading, TagView};
 pub use scene::{Interval, PlacedTag, TargetMotion, VisualScene};
 pub use sensor::{CameraSpec, Frame, Perturbation, SensorNoise, SimulatedCamera};
 pub use servo_controller::{
-    Decision, FrameStep, Sighting, VisualLaw, VisualServoController, VisualServoSettings,
+    camera_pose_error, corner_errors, Decision, FrameStep, Sighting, VisualLaw,
+    VisualServoController, VisualServoSettings,
 };
 pub use tag::AprilTag;
 pub use visual_servo::{

@@ -129,6 +129,33 @@ pub struct FrameStep {
     pub camera_twist: Twist,
 }
 
+/// Mean and largest distance of `corners` from `goal` (px): what convergence is judged on.
+pub fn corner_errors(corners: &[Vector2<f64>; 4], goal: &[Vector2<f64>; 4]) -> (f64, f64) {
+    let mut sum = 0.0;
+    let mut max: f64 = 0.0;
+    for k in 0..4 {
+        let e = (corners[k] - goal[k]).norm();
+        sum += e;
+        max = max.max(e);
+    }
+    (sum / 4.0, max)
+}
+
+/// A camera's pose error against its goal relative to the tag: the camera's position in the
+/// tag's frame against the goal's (mm), and the rotation between them (deg).
+pub fn camera_pose_error(camera_from_tag: &Pose, desired_camera_from_tag: &Pose) -> (f64, f64) {
+    let actual = camera_from_tag.inverse().translation.vector;
+    let desired = desired_camera_from_tag.inverse().translation.vector;
+    (
+        (actual - desired).norm() * 1e3,
+        puma_model::rotation::angle_between(
+            &camera_from_tag.rotation,
+            &desired_camera_from_tag.rotation,
+        )
+        .to_degrees(),
+    )
+}
+
 /// The controller.
 pub struct VisualServoController {
     camera: PinholeCamera,
@@ -276,15 +303,7 @@ impl VisualServoController {
         self.last_frame = Some(sighting.frame);
         self.last_fresh_stamp_s = Some(sighting.stamp_s);
         // The measured corners against the goal's: what convergence is judged on.
-        let goal_px = self.goal.features.pixels_px;
-        let mut sum = 0.0;
-        let mut max: f64 = 0.0;
-        for k in 0..4 {
-            let e = (corners_px[k] - goal_px[k]).norm();
-            sum += e;
-            max = max.max(e);
-        }
-        let mean_error_px = sum / 4.0;
+        let (mean_error_px, max) = corner_errors(&corners_px, &self.goal.features.pixels_px);
         if mean_error_px < self.settings.threshold_px && self.settings.stop_when_converged {
             let since = *self.under_threshold_since_s.get_or_insert(sighting.stamp_s);
             if sighting.stamp_s - since >= self.settings.settle_s {

@@ -12,9 +12,10 @@ use nalgebra::{Quaternion, Translation3, UnitQuaternion, Vector2, Vector3, Vecto
 use puma_model::rotation::angle_between;
 use puma_model::{JointVector, Pose};
 use puma_vision::{
-    estimate_tag_pose, solve_eye_in_hand, stations_around, AprilTag, CameraPose, Decision,
-    DetectionsMessage, HandEyeStation, InteractionChoice, JointHistory, MountKind, PbvsFormulation,
-    VisualLaw, VisualServoController, VisualServoSettings,
+    camera_pose_error, corner_errors, estimate_tag_pose, solve_eye_in_hand, stations_around,
+    AprilTag, CameraPose, Decision, DetectionsMessage, HandEyeStation, InteractionChoice,
+    JointHistory, MountKind, PbvsFormulation, VisualLaw, VisualServoController,
+    VisualServoSettings,
 };
 
 use super::{TaskOutcome, Worker, POLL, SETTLE_S};
@@ -30,17 +31,6 @@ const FRAME_WAIT: Duration = Duration::from_secs(2);
 const FRAMES_PER_STATION: usize = 8;
 /// Longest wait for the arm to come to rest after a servo ends (wall clock).
 const STOP_WAIT: Duration = Duration::from_secs(5);
-
-/// The pose error of a camera against its goal relative to the tag: the camera's position in
-/// the tag's frame against the goal's (mm), and the rotation between them (deg).
-fn pose_error(camera_from_tag: &Pose, desired_camera_from_tag: &Pose) -> (f64, f64) {
-    let actual = camera_from_tag.inverse().translation.vector;
-    let desired = desired_camera_from_tag.inverse().translation.vector;
-    (
-        (actual - desired).norm() * 1e3,
-        angle_between(&camera_from_tag.rotation, &desired_camera_from_tag.rotation).to_degrees(),
-    )
-}
 
 /// The mean of nearby poses: the mean translation and the normalised mean of the quaternions
 /// (each turned to the first's hemisphere), which is the rotation mean to second order for
@@ -64,18 +54,6 @@ fn mean_pose(poses: &[Pose]) -> Option<Pose> {
         Translation3::from(t_sum / poses.len() as f64),
         q.to_rotation_matrix(),
     ))
-}
-
-/// Mean and largest distance of `corners` from `goal` (px).
-fn corner_errors(corners: &[Vector2<f64>; 4], goal: &[Vector2<f64>; 4]) -> (f64, f64) {
-    let mut sum = 0.0;
-    let mut max: f64 = 0.0;
-    for k in 0..4 {
-        let e = (corners[k] - goal[k]).norm();
-        sum += e;
-        max = max.max(e);
-    }
-    (sum / 4.0, max)
 }
 
 impl Worker {
@@ -485,7 +463,7 @@ impl Worker {
         let truth_errors = final_tag
             .and_then(|t| t.true_pose_camera)
             .and_then(|p| p.to_pose().ok())
-            .map(|p| pose_error(&p, &desired));
+            .map(|p| camera_pose_error(&p, &desired));
         let rms = |v: &[f64]| (v.iter().map(|e| e * e).sum::<f64>() / v.len() as f64).sqrt();
         let evaluation = VisionEvaluation {
             camera: camera.name.clone(),
@@ -586,7 +564,7 @@ mod tests {
             Translation3::new(-0.003, 0.0, 0.396),
             Rotation3::from_axis_angle(&Vector3::z_axis(), 2f64.to_radians()),
         );
-        let (mm, deg) = pose_error(&actual, &desired);
+        let (mm, deg) = camera_pose_error(&actual, &desired);
         assert!((deg - 2.0).abs() < 1e-9, "{deg}");
         // The tag-frame position of the camera is rotated by the 2 deg too.
         let camera_in_tag = actual.inverse().translation.vector;
