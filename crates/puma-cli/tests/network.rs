@@ -1055,10 +1055,12 @@ fn a_camera_node_of_its_own_serves_the_visual_servo_and_killing_it_mid_servo_sto
         assert_eq!(r["ok"], true, "{r}");
     };
     to_start();
-    // Through the renderer and the detector of another process, over the network. The data
-    // limit is 0.3 s here, not the default 0.1: this test's nodes are debug builds sharing two
-    // cores (the camera node alone takes most of one), and their frames reach the task node
-    // 60-100 ms after their exposure (40 ms of it the camera's own latency).
+    // Through the renderer and the detector of another process, over the network. Each frame's
+    // detections reach the task node at its stamp plus the camera's 40 ms latency (the
+    // detection done within it), and the next frame 33 ms later: at the default data limit
+    // (0.1 s) a frame may be late by 25 ms. This test's nodes share two cores with the
+    // others' and a debug build, where a frame that late is a matter of the machine's load,
+    // not of the code: the limit is 0.3 s here (the default is measured, README).
     let limit_s = 0.3;
     let r = task(
         &s,
@@ -1076,6 +1078,10 @@ fn a_camera_node_of_its_own_serves_the_visual_servo_and_killing_it_mid_servo_sto
     assert!(v["final_position_error_mm"].as_f64().unwrap() < 10.0, "{r}");
     assert!(v["max_data_age_s"].as_f64().unwrap() <= limit_s, "{r}");
     assert_eq!(r["final_state"], "holding");
+    eprintln!(
+        "visual servo through the nodes: detection latency {} s, oldest data acted on {} s",
+        v["detection_latency_s"], v["max_data_age_s"]
+    );
 
     // The camera node killed mid-servo: no motion on data older than the limit; the arm stops.
     to_start();
@@ -1095,8 +1101,9 @@ fn a_camera_node_of_its_own_serves_the_visual_servo_and_killing_it_mid_servo_sto
     assert_eq!(r["ok"], false, "{r}");
     assert_eq!(r["error"]["code"], "fault", "{r}");
     // With no more frames no more twists are streamed, and the control node's stream dead-man
-    // (0.1 s) stops the arm before the task's own data limit runs out: the task sees the arm
-    // leave the stream and says so.
+    // (0.1 s) stops the arm before the task's own data limit (0.3 s here) runs out: the task
+    // sees the arm leave the stream and says so. (At the default limit the task's own stop
+    // comes first, 60 ms after the last frame's delivery.)
     let v = &r["vision"];
     assert_eq!(v["ended"], "stream-ended", "{r}");
     assert_eq!(

@@ -51,6 +51,24 @@ impl JointHistory {
         self.0.back().map(|(_, q)| *q)
     }
 
+    /// The samples that cover `from_s` to `to_s` (with the one before and the one after, so
+    /// that what it interpolates there is what this history does): what a frame's exposure
+    /// needs, sent to a thread that renders it.
+    pub fn span(&self, from_s: f64, to_s: f64) -> JointHistory {
+        if self.0.is_empty() {
+            return JointHistory::default();
+        }
+        let first = self
+            .0
+            .partition_point(|(t, _)| *t < from_s)
+            .saturating_sub(1);
+        let last = self
+            .0
+            .partition_point(|(t, _)| *t <= to_s)
+            .min(self.0.len().saturating_sub(1));
+        JointHistory(self.0.range(first..=last.max(first)).copied().collect())
+    }
+
     /// The joint angles at `t_s`, if the history covers it.
     pub fn at(&self, t_s: f64) -> Option<JointVector> {
         let (first, last) = (self.0.front()?, self.0.back()?);
@@ -84,6 +102,14 @@ mod tests {
         assert!((h.at(1.025).unwrap()[3] - 0.25).abs() < 1e-12);
         assert_eq!(h.at(0.99), None);
         assert_eq!(h.at(1.2), None);
+        // A span interpolates as the whole does, and covers no more than it.
+        h.push(1.2, JointVector::repeat(3.0));
+        h.push(1.3, JointVector::repeat(4.0));
+        let span = h.span(1.12, 1.18);
+        assert_eq!((span.earliest_s(), span.latest_s()), (Some(1.1), Some(1.2)));
+        assert_eq!(span.at(1.15), h.at(1.15));
+        assert_eq!(h.span(0.5, 5.0).len(), h.len());
+        assert!(JointHistory::default().span(0.0, 1.0).is_empty());
         h.push(2.5, JointVector::repeat(2.0));
         assert_eq!(h.earliest_s(), Some(2.5));
     }

@@ -5,13 +5,15 @@
 //! delivered a latency after its exposure.
 //!
 //! Time is the arm's clock (s). Frame `k`'s exposure is centred on `k / rate_hz` (its stamp),
-//! lasts `exposure_s`, and the frame is available at `stamp + latency_s`. The noise is the
+//! lasts `exposure_s`, and its detections reach the network at `stamp + latency_s`: the
+//! latency is end to end, as a lab measures it (the camera's transfer and the detector's time
+//! are within it; a camera node whose detection takes longer publishes late). The noise is the
 //! usual sensor model: a read noise of constant variance plus a shot noise whose variance
 //! grows with the light (`sigma^2 = read^2 + shot_gain * level`, in grey levels; EMVA 1288's
 //! linear model).
 
 use nalgebra::{Point3, Rotation3, Translation3, Vector3};
-use rand::{Rng, SeedableRng};
+use rand::{Rng, RngCore, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 use rand_xoshiro::Xoshiro256PlusPlus;
@@ -103,7 +105,8 @@ pub struct CameraSpec {
     pub mount: CameraMount,
     /// Frames per second (15 to 120).
     pub rate_hz: f64,
-    /// From the exposure's centre to the frame's delivery (s, 0 to 0.5).
+    /// From the exposure's centre to the frame's detections on the network (s, 0 to 0.5):
+    /// the transfer and the detection included.
     pub latency_s: f64,
     /// Exposure time (s, above 0, at most one frame period).
     pub exposure_s: f64,
@@ -118,6 +121,30 @@ pub struct CameraSpec {
 }
 
 impl CameraSpec {
+    /// The centre of frame `frame`'s exposure (s).
+    pub fn stamp_s(&self, frame: u64) -> f64 {
+        frame as f64 / self.rate_hz
+    }
+
+    /// When frame `frame`'s detections are delivered (s).
+    pub fn delivery_s(&self, frame: u64) -> f64 {
+        self.stamp_s(frame) + self.latency_s
+    }
+
+    /// The first frame whose exposure starts at or after `t_s`.
+    pub fn first_frame_after(&self, t_s: f64) -> u64 {
+        ((t_s + self.exposure_s / 2.0) * self.rate_hz)
+            .ceil()
+            .max(0.0) as u64
+    }
+
+    /// The newest frame whose exposure has ended by `t_s` (0 before the first).
+    pub fn newest_ended_by(&self, t_s: f64) -> u64 {
+        ((t_s - self.exposure_s / 2.0) * self.rate_hz)
+            .floor()
+            .max(0.0) as u64
+    }
+
     /// The `hand` camera: eye-in-hand on the nominal bracket, 30 Hz, 40 ms latency, 8 ms
     /// exposure, the default noise, natural vignetting.
     pub fn hand(seed: u64) -> Self {
@@ -247,10 +274,21 @@ pub struct SimulatedCamera {
     radiance: Vec<f32>,
     /// The noise's standard deviation by signal, in sixteenths of a grey level (0 to 256).
     sigma_by_level: Vec<f32>,
+    /// Standard normal draws, standardised to mean 0 and variance 1, that the pixels' noise
+    /// picks from at random (see [`NORMAL_TABLE_BITS`]).
+    normals: Vec<f32>,
 }
 
 /// Steps of [`SimulatedCamera`]'s noise table per grey level.
 const SIGMA_STEPS_PER_LEVEL: f32 = 16.0;
+
+/// The pixels' noise picks each pixel's standard normal from a table of `2^12` draws made once,
+/// with 12 random bits (five pixels from one 64-bit draw), rather than drawing a normal per
+/// pixel: a normal draw per pixel was half of a frame's time (4.5 ms of 9 on this project's
+/// VM), and the camera shares the sensor PC with the loop. The table is standardised, so the
+/// noise's variance is exactly the model's; its distribution is the normal's to within what
+/// 4096 draws resolve (tails to about 3.5 sigma), far below anything a detector can tell.
+const NORMAL_TABLE_BITS: u32 = 12;
 
 fn normal(rng: &mut impl Rng) -> f64 {
     rng.sample::<f64, _>(StandardNormal)
@@ -295,7 +333,17 @@ impl SimulatedCamera {
             value: e.value,
             expected: e.expected,
         })?;
-        let rng = Xoshiro256PlusPlus::seed_from_u64(spec.seed);
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(spec.seed);
+        let mut normals: Vec<f64> = (0..1usize << NORMAL_TABLE_BITS)
+            .map(|_| normal(&mut rng))
+            .collect();
+        let mean = normals.iter().sum::<f64>() / normals.len() as f64;
+        let std =
+            (normals.iter().map(|z| (z - mean).powi(2)).sum::<f64>() / normals.len() as f64).sqrt();
+        for z in &mut normals {
+            *z = (*z - mean) / std;
+        }
+        let normals = normals.into_iter().map(|z| z as f32).collect();
         let noise = spec.noise;
         let sigma_by_level = (0..=(256.0 * SIGMA_STEPS_PER_LEVEL) as usize)
             .map(|k| {
@@ -311,6 +359,7 @@ impl SimulatedCamera {
             rng,
             radiance: Vec::new(),
             sigma_by_level,
+            normals,
         })
     }
 
@@ -331,18 +380,17 @@ impl SimulatedCamera {
 
     /// The centre of frame `frame`'s exposure (s).
     pub fn stamp_s(&self, frame: u64) -> f64 {
-        frame as f64 / self.spec.rate_hz
+        self.spec.stamp_s(frame)
     }
 
     /// When frame `frame` is delivered (s).
     pub fn delivery_s(&self, frame: u64) -> f64 {
-        self.stamp_s(frame) + self.spec.latency_s
+        self.spec.delivery_s(frame)
     }
 
     /// The first frame whose exposure starts at or after `t_s`.
     pub fn first_frame_after(&self, t_s: f64) -> u64 {
-        let half = self.spec.exposure_s / 2.0;
-        ((t_s + half) * self.spec.rate_hz).ceil().max(0.0) as u64
+        self.spec.first_frame_after(t_s)
     }
 
     /// Exposes frame `frame`: the flange's pose over the exposure comes from
@@ -410,11 +458,22 @@ impl SimulatedCamera {
         let gain = (1.0 + noise.gain_jitter * self.rng.sample::<f64, _>(StandardNormal)) as f32;
         let rng = &mut self.rng;
         let table = &self.sigma_by_level;
+        let normals = &self.normals;
         let top = (table.len() - 1) as f32;
+        const PER_DRAW: u32 = 64 / NORMAL_TABLE_BITS;
+        const MASK: u64 = (1 << NORMAL_TABLE_BITS) - 1;
+        let (mut bits, mut left) = (0u64, 0u32);
         let pixels = self.radiance.iter().map(|&light| {
+            if left == 0 {
+                bits = rng.next_u64();
+                left = PER_DRAW;
+            }
+            let z = normals[(bits & MASK) as usize];
+            bits >>= NORMAL_TABLE_BITS;
+            left -= 1;
             let signal = (light * gain).max(0.0);
             let sigma = table[(signal * SIGMA_STEPS_PER_LEVEL).min(top) as usize];
-            let value = signal + sigma * rng.sample::<f32, _>(StandardNormal);
+            let value = signal + sigma * z;
             // Rounding half up of a clamped level (`round` is a library call).
             (value.clamp(0.0, 255.0) + 0.5) as u8
         });
