@@ -78,7 +78,7 @@ impl Default for IntegralGains {
 /// * **Window and band**: errors below [`IntegralGains::window_rad`] or above
 ///   [`IntegralGains::band_rad`] are not integrated.
 ///
-/// On the arm held by its brakes for 2.5 s (`tests/anti_windup.rs`) the integral holds 6.7 %
+/// On the arm held by its brakes for 2.5 s (`tests/integration/anti_windup.rs`) the integral holds 6.7 %
 /// of the limit; after the release the arm is within 25 mrad in 0.16 s, overshoots 13 mrad
 /// and is within 2 mrad in 1.3 s (full computed torque: 0.18 s, 5 mrad, and then stuck at
 /// 20 mrad on joint 1 by static friction; a naive integral: 36 times the limit, 1.2 rad of

@@ -28,7 +28,7 @@
 //! caller (the servo loop, its supervisor) clamps to the actuators' limits; controllers with
 //! internal state use `torque_limit_nm` for their anti-windup.
 //!
-//! On the simulated arm (`tests/closed_loop.rs`, six joints moving 25-35 deg in 1.5 s, 1 kHz,
+//! On the simulated arm (`tests/integration/closed_loop.rs`, six joints moving 25-35 deg in 1.5 s, 1 kHz,
 //! true motor-side state) the RMS tracking error on joints 1-3 is 43 mrad for `pd`, 30 mrad for
 //! `ct`, 0.51 mrad for `ct-full` and 0.15 mrad for `ct-observer`; with every link 10 % heavier
 //! `ct-full` rises to 1.47 mrad and `ct-observer` stays at 0.16 mrad.

@@ -34,7 +34,7 @@ struct Previous {
 ///
 /// # Why this controller
 ///
-/// On the simulated arm (test motion of `tests/closed_loop.rs`: six joints, 25-35 deg in 1.5 s,
+/// On the simulated arm (test motion of `tests/integration/closed_loop.rs`: six joints, 25-35 deg in 1.5 s,
 /// true motor-side state measured, 1 kHz) full computed torque leaves 0.46, 0.06, 0.22 mrad RMS
 /// on joints 1-3 and, on an arm with 10 % heavier links, 0.60, 1.02, 0.87 mrad RMS and a
 /// 1.4 mrad steady gravity error on joint 2. Everything that is left is a torque disturbance
@@ -66,7 +66,7 @@ struct Previous {
 ///   (the output clamped to `torque_limit_nm`); while a joint's output is saturated the
 ///   estimate does not move in the direction that deepens the saturation, and it is clamped to
 ///   [`ComputedTorqueObserver::estimate_fraction`] of each joint's limit. On the arm held by
-///   its brakes for 2.5 s (`tests/anti_windup.rs`) the estimate stays at that clamp, and after
+///   its brakes for 2.5 s (`tests/integration/anti_windup.rs`) the estimate stays at that clamp, and after
 ///   the release the arm is within 25 mrad in 0.24 s (full computed torque: 0.18 s) with a
 ///   34 mrad overshoot and within 2 mrad in 0.9 s.
 ///

@@ -1,7 +1,7 @@
 //! The project's own test rigs, for any controller: a closed-loop run of the test motion on the
 //! simulated arm, and the fault campaign (every injectable fault, the supervisor's verdict on
 //! each run). A lab tests its controller with the same rigs the project's own controllers pass
-//! (`tests/fault_campaign.rs` runs the campaign with `pd`, `ct` and `ct-full`).
+//! (`tests/integration/fault_campaign.rs` runs the campaign with `pd`, `ct` and `ct-full`).
 //!
 //! ```
 //! use puma_control::AnyController;

@@ -24,7 +24,7 @@
 //! The frames: with `B` this set's base frame in the reference base frame and `F` this set's
 //! flange frame in the reference flange frame (a rotation, same origin), the flange pose of the
 //! same posture is `T_ref(q_ref) = B * T(q) * F^-1`, exactly where the two sets agree in
-//! geometry (for the AKB set, up to its 1.3 mm longer forearm: `tests/akb_vs_standard.rs`).
+//! geometry (for the AKB set, up to its 1.3 mm longer forearm: `tests/integration/akb_vs_standard.rs`).
 
 use nalgebra::{Rotation3, Vector6};
 

@@ -63,7 +63,7 @@ fn table2_with_both_paper_controllers_returns_evaluations_that_show_the_papers_r
     // Ready reached: the final joint error is the stiction-limited steady state of the PD.
     assert!(e.final_error_rad.iter().all(|v| v.abs() < 0.05), "{e:?}");
 
-    let knots = include_str!("../../../examples/table2.json");
+    let knots = include_str!("../../../../examples/table2.json");
     let plan = run(&ex, "plan", &format!(r#"{{"version":1,"knots":{knots}}}"#));
     assert!(plan.ok, "{plan:?}");
     let report = plan.plan.unwrap();
@@ -316,7 +316,7 @@ fn malformed_requests_get_precise_errors() {
     }
     // A name that is not one of the crate's controllers is the arm's to know (its loop's
     // controller set may add a lab's): it parses, and the arm refuses it when the task runs,
-    // listing its names (`tests/lab_controller.rs`).
+    // listing its names (`tests/integration/lab_controller.rs`).
     assert!(parse_task("controller", br#"{"version":1,"name":"pid"}"#).is_ok());
     let big = vec![b' '; puma_tasks::wire::MAX_MESSAGE_BYTES + 1];
     assert_eq!(

@@ -3,7 +3,7 @@
 
 #![allow(clippy::needless_range_loop)]
 
-#[path = "../examples/custom_trajectory/min_jerk.rs"]
+#[path = "../../examples/custom_trajectory/min_jerk.rs"]
 mod min_jerk;
 
 use min_jerk::{MinimumJerkSpline, SplineError};

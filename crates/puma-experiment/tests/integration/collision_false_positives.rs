@@ -2,7 +2,7 @@
 //! plant, with every link 10 % heavier, and with a 1 kg payload the model does not know. The
 //! largest external-torque estimate of each run is read from its own tick log and printed
 //! against the threshold's constant part (the README's figures come from
-//! `cargo test -p puma-experiment --test collision_false_positives -- --nocapture`).
+//! `cargo test -p puma-experiment --test integration collision_false_positives:: -- --nocapture`).
 
 use puma_control::AnyController;
 use puma_experiment::experiment::{self, ExperimentOptions, CONTROLLERS};

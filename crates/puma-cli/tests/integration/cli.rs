@@ -6,8 +6,7 @@ use std::time::Duration;
 
 use serde_json::Value;
 
-mod common;
-
+use crate::common;
 /// Longest any one command of these tests may run (the longest runs a few seconds).
 const LIMIT: Duration = Duration::from_secs(300);
 

@@ -6,7 +6,7 @@
 //! documented stopping distance. A fault that cannot matter once calibrated (a dead index
 //! channel) must change nothing.
 //!
-//! The summary is printed (`cargo test -p puma-experiment --test fault_campaign --
+//! The summary is printed (`cargo test -p puma-experiment --test integration fault_campaign:: --
 //! --nocapture`); the README's table comes from it.
 
 #![allow(clippy::needless_range_loop)]

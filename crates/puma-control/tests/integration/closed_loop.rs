@@ -18,8 +18,7 @@
 
 #![allow(clippy::needless_range_loop)]
 
-mod common;
-
+use crate::common;
 use common::{mrad, run, run_motion, test_motion, Measure, Stats, T_END, T_STEADY};
 use puma_control::{AnyController, ControllerKind};
 use puma_model::JointVector;

@@ -1,8 +1,7 @@
 //! The servo loop on the simulated arm: tracking, state machine, every injectable fault
 //! mid-motion, timing statistics, logging, bumpless switching and no allocation in the tick.
 
-mod common;
-
+use crate::common;
 use common::*;
 use puma_control::Either;
 use puma_hw::N_JOINTS;

@@ -1,8 +1,7 @@
 //! State-machine properties: no sequence of commands drives an uncalibrated arm or leaves a
 //! fault without a reset; and the watchdog trips on consecutive late ticks.
 
-mod common;
-
+use crate::common;
 use common::*;
 use proptest::prelude::*;
 use puma_hw::{ArmIo, CycleClock, IoError, RawInputs, RawOutputs};

@@ -1,7 +1,7 @@
 //! The examples run as a user runs them, in their short variant (`OPENPUMA_EXAMPLE_SHORT=1`),
 //! each within a time limit (the child is killed on overrun), and their printed figures are
 //! checked. `cargo test` builds the examples before it runs the tests; run alone
-//! (`cargo test -p openpuma --test examples`) this test builds a missing one itself.
+//! (`cargo test -p openpuma --test integration examples::`) this test builds a missing one itself.
 
 use std::path::PathBuf;
 use std::process::{Command, Output, Stdio};

@@ -3,8 +3,7 @@
 //! is not a collision, an obstacle against a joint still is; a stop drops the force target;
 //! the sensor commands are refused with their reasons.
 
-mod common;
-
+use crate::common;
 use common::{probe_down_at, tooled_model};
 use puma_control::{AnyController, ForceTarget};
 use puma_hw::{ArmIo, CalibrationOptions, CycleClock, IoConfig, IoError, RawInputs, RawOutputs};

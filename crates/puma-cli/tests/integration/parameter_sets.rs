@@ -8,8 +8,7 @@ use std::time::Duration;
 
 use serde_json::Value;
 
-mod common;
-
+use crate::common;
 /// Longest any one command of these tests may run (the CLI tests' limit).
 const LIMIT: Duration = Duration::from_secs(300);
 
@@ -44,7 +43,7 @@ fn temp_dir(tag: &str) -> PathBuf {
 }
 
 /// The AKB file with joint 3 counting the other way, as a lab's arm wired so might be
-/// described (derivation in puma-model's tests/akb_vs_standard.rs): `alpha_2` and `alpha_3`
+/// described (derivation in puma-model's tests/integration/akb_vs_standard.rs): `alpha_2` and `alpha_3`
 /// turned half a turn, `d_3` negated, link 3's centre of mass `(x, -y, -z)`, limits mirrored,
 /// `to_reference` sign -1.
 fn elbow_reversed(text: &str) -> String {

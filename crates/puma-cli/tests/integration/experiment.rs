@@ -6,8 +6,7 @@ use std::time::Duration;
 
 use serde_json::Value;
 
-mod common;
-
+use crate::common;
 /// Longest one experiment may run (all six controllers take a few seconds).
 const LIMIT: Duration = Duration::from_secs(600);
 

@@ -5,7 +5,7 @@
 //! log's last row has the arm at rest. Every process has a time limit and is killed on expiry.
 //!
 //! The full campaign (every joint, seeded times) is `bench/fault_campaign.sh`, and at the
-//! library level `crates/puma-servo/tests/fault_campaign.rs`.
+//! library level `crates/puma-experiment/tests/integration/fault_campaign.rs`.
 
 use std::path::Path;
 use std::process::{Child, Command, Stdio};

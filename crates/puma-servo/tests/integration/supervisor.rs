@@ -3,8 +3,7 @@
 //! follow ends in the brakes; calibration runs under the supervisor; after a fault the loop
 //! follows the arm to rest and the log goes on until then.
 
-mod common;
-
+use crate::common;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 

@@ -4,8 +4,7 @@
 
 #![allow(clippy::needless_range_loop)]
 
-mod common;
-
+use crate::common;
 use common::*;
 use puma_hw::N_JOINTS;
 use puma_model::{JointVector, Model};

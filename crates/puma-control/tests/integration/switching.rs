@@ -4,8 +4,7 @@
 
 #![allow(clippy::needless_range_loop)]
 
-mod common;
-
+use crate::common;
 use common::{actuators, test_motion, Rig, DT};
 use puma_control::{
     AnyController, BumplessTransfer, ComputedTorqueFull, ControlInput, Controller, ControllerKind,

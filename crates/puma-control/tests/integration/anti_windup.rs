@@ -7,8 +7,7 @@
 
 #![allow(clippy::needless_range_loop)]
 
-mod common;
-
+use crate::common;
 use common::{Quintic, Rig, DT};
 use puma_control::{
     ComputedTorqueFull, ComputedTorqueIntegral, ComputedTorqueObserver, ControlInput, Controller,

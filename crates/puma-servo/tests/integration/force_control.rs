@@ -4,8 +4,7 @@
 //! the plant's contact model produces (the truth, not the loop's estimate); impedance control,
 //! without force feedback, misses it (the joints' friction is outside its loop).
 
-mod common;
-
+use crate::common;
 use common::{probe_down_at, tooled_model};
 use puma_control::{AnyController, ForceTarget};
 use puma_hw::{CalibrationOptions, IoConfig};

@@ -4,8 +4,7 @@
 
 #![allow(clippy::needless_range_loop)]
 
-mod common;
-
+use crate::common;
 use common::frictionless_params;
 use puma_hw::{ArmIo, CycleClock, IoConfig, RawOutputs, N_JOINTS};
 use puma_model::{poses, JointVector, Model};

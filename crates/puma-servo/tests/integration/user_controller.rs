@@ -2,8 +2,7 @@
 //! loop by value, switches bumplessly with the built-in ones, and is stopped by the supervisor
 //! exactly as they are when it returns NaN, saturates or drives the arm into a soft limit.
 
-mod common;
-
+use crate::common;
 use common::sim;
 use puma_control::{
     AnyController, ControlInput, Controller, ControllerSet, Extended, NamedController,

@@ -3,8 +3,7 @@
 //! has it; an approach that meets nothing ends at its goal; a sensor gone stale mid-approach
 //! stops the arm; a force-controlled phase's figures are those of its ticks.
 
-mod common;
-
+use crate::common;
 use common::{probe_down_at, tooled_model};
 use nalgebra::Vector3;
 use puma_control::{AnyController, ForceTarget};

@@ -3,8 +3,7 @@
 //! torques of the contact are `J^T f`, and the wrist sensor reads the carried weight plus the
 //! contact, in its own frame.
 
-mod common;
-
+use crate::common;
 use common::frictionless_params;
 use nalgebra::{Point3, Rotation3, Vector3};
 use puma_hw::{ArmIo, IoConfig, N_JOINTS};
