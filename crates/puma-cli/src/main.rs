@@ -18,6 +18,7 @@ use puma_model::{ArmParams, Model};
 mod bench;
 mod calibrate_cmd;
 mod camera_node;
+mod export_cmd;
 mod log_cmd;
 mod model_cmd;
 mod plant_args;
@@ -81,6 +82,17 @@ enum Command {
         /// What to compute for each input line.
         #[arg(value_enum)]
         query: model_cmd::Query,
+    },
+    /// Write the model (`--params`) as URDF or MJCF, generated from the parameter set: links
+    /// with their inertia, joints `joint1`..`joint6` with limits, damping and friction, simple
+    /// shapes, the `flange` frame (URDF link, MJCF site).
+    Export {
+        /// `urdf` or `mjcf`.
+        #[arg(value_enum)]
+        format: export_cmd::Format,
+        /// Write into this file instead of stdout.
+        #[arg(long, value_name = "FILE")]
+        out: Option<PathBuf>,
     },
     /// Forward and inverse kinematics and gravity torques of the named poses (qr, qz, qn, qs).
     Poses {
@@ -316,6 +328,9 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 return Ok(ExitCode::from(1));
             }
         }
+        // The files hold the whole model whatever --no-motor-inertia says: the rotor armature
+        // is its own element in MJCF and has none in URDF.
+        Command::Export { format, out } => export_cmd::run(&model, format, out.as_deref())?,
         Command::Poses { json } => poses_cmd::run(&model, json)?,
         Command::Calibrate {
             seed,

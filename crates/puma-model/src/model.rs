@@ -480,6 +480,19 @@ impl Model {
         })
     }
 
+    /// Joint frame `joint_index` at a zero joint angle in joint frame `joint_index - 1` (in
+    /// the world for the first joint, the base transform included): `K_i Rz(offset_i)`. The
+    /// joint turns its frame about the frame's own z axis; this is what a URDF joint's origin
+    /// or an MJCF body's placement is.
+    pub fn joint_placement(&self, joint_index: usize) -> Pose {
+        self.joint_step(joint_index, self.offsets_rad[joint_index])
+    }
+
+    /// The flange (tool) frame in joint frame 6.
+    pub fn flange_in_joint6(&self) -> &Pose {
+        &self.flange_in_j6
+    }
+
     /// Bodies used by the dynamics (links plus payload), in joint frames.
     pub fn bodies(&self) -> &[BodyInertia; N_JOINTS] {
         &self.bodies

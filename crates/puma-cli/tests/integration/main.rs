@@ -8,5 +8,6 @@ mod cli;
 #[path = "../common/mod.rs"]
 mod common;
 mod experiment;
+mod export;
 mod fault_campaign_cli;
 mod parameter_sets;
