@@ -6,7 +6,7 @@ use std::path::Path;
 
 use anyhow::Context as _;
 use puma_export::ExportLimits;
-use puma_model::{JointVector, Model};
+use puma_model::Model;
 
 /// The formats `puma export` writes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -17,19 +17,10 @@ pub enum Format {
     Mjcf,
 }
 
-/// The supervisor's speed and torque limits of this arm's amplifiers and encoders.
-pub fn supervisor_limits() -> ExportLimits {
-    let io = puma_hw::Conversion::new(&puma_hw::IoConfig::puma560());
-    ExportLimits {
-        velocity_rad_s: JointVector::from(io.max_velocity_rad_s),
-        effort_nm: JointVector::from(io.max_joint_torque_nm),
-    }
-}
-
 /// Writes `model` as `format` into `out` (stdout without), the inertia changes an MJCF needed
 /// on stderr.
 pub fn run(model: &Model, format: Format, out: Option<&Path>) -> anyhow::Result<()> {
-    let limits = supervisor_limits();
+    let limits = ExportLimits::supervisor(&puma_hw::IoConfig::puma560());
     let text = match format {
         Format::Urdf => puma_export::urdf::urdf(model, &limits)?,
         Format::Mjcf => {

@@ -35,6 +35,16 @@ pub struct ExportLimits {
 }
 
 impl ExportLimits {
+    /// The supervisor's limits for the arm of `io`: the speeds its encoders and the torques its
+    /// amplifiers allow (what `puma_servo::SafetyLimits` takes by default).
+    pub fn supervisor(io: &puma_hw::IoConfig) -> Self {
+        let conversion = puma_hw::Conversion::new(io);
+        Self {
+            velocity_rad_s: JointVector::from(conversion.max_velocity_rad_s),
+            effort_nm: JointVector::from(conversion.max_joint_torque_nm),
+        }
+    }
+
     /// Checks that every limit is finite and positive.
     pub fn validate(&self) -> Result<(), ExportError> {
         for i in 0..puma_model::N_JOINTS {

@@ -162,36 +162,24 @@ fn pinocchio_loads_the_urdf_and_computes_what_puma_model_does_without_the_armatu
         let names: Vec<String> = (1..=N_JOINTS).map(|i| format!("joint{i}")).collect();
         assert_eq!(described["joints"], serde_json::json!(names), "{params}");
         let limits = puma_cli_limits();
-        close_vec(
-            &described["velocity_limit"],
-            limits.velocity_rad_s.as_slice(),
-            "velocity limits",
-        );
-        close_vec(
-            &described["effort_limit"],
-            limits.effort_nm.as_slice(),
-            "effort limits",
-        );
-        close_vec(
-            &described["lower"],
-            model.lower_limits().as_slice(),
-            "lower limits",
-        );
-        close_vec(
-            &described["upper"],
-            model.upper_limits().as_slice(),
-            "upper limits",
-        );
-        close_vec(
-            &described["damping"],
-            model.viscous_friction().as_slice(),
-            "damping",
-        );
-        close_vec(
-            &described["gravity"],
-            model.gravity_acceleration().as_slice(),
-            "gravity",
-        );
+        for (key, ours, what) in [
+            (
+                "velocity_limit",
+                limits.velocity_rad_s.as_slice(),
+                "velocity limits",
+            ),
+            ("effort_limit", limits.effort_nm.as_slice(), "effort limits"),
+            ("lower", model.lower_limits().as_slice(), "lower limits"),
+            ("upper", model.upper_limits().as_slice(), "upper limits"),
+            ("damping", model.viscous_friction().as_slice(), "damping"),
+            (
+                "gravity",
+                model.gravity_acceleration().as_slice(),
+                "gravity",
+            ),
+        ] {
+            close_vec(&described[key], ours, what);
+        }
         let (mut fk, mut jac, mut tau, mut mass) = (0.0f64, 0.0f64, 0.0f64, 0.0f64);
         for ([q, qd, qdd], a) in states.iter().zip(&answers) {
             fk = fk.max(max_diff_matrix(
@@ -241,16 +229,12 @@ fn mujoco_loads_the_mjcf_and_computes_what_puma_model_does_with_the_armature() {
         let (described, answers) = peer("mujoco", &file, &states, &dir);
         let names: Vec<String> = (1..=N_JOINTS).map(|i| format!("joint{i}")).collect();
         assert_eq!(described["joints"], serde_json::json!(names), "{params}");
-        close_vec(
-            &described["armature"],
-            model.rotor_armature().as_slice(),
-            "armature",
-        );
-        close_vec(
-            &described["damping"],
-            model.viscous_friction().as_slice(),
-            "damping",
-        );
+        for (key, ours, what) in [
+            ("armature", model.rotor_armature().as_slice(), "armature"),
+            ("damping", model.viscous_friction().as_slice(), "damping"),
+        ] {
+            close_vec(&described[key], ours, what);
+        }
         let (pos, neg) = model.coulomb_friction();
         let mean: Vec<f64> = (0..N_JOINTS)
             .map(|i| (pos[i].abs() + neg[i].abs()) / 2.0)
@@ -320,11 +304,7 @@ fn mujoco_loads_the_mjcf_and_computes_what_puma_model_does_with_the_armature() {
 }
 
 fn puma_cli_limits() -> puma_export::ExportLimits {
-    let io = puma_hw::Conversion::new(&puma_hw::IoConfig::puma560());
-    puma_export::ExportLimits {
-        velocity_rad_s: JointVector::from(io.max_velocity_rad_s),
-        effort_nm: JointVector::from(io.max_joint_torque_nm),
-    }
+    puma_export::ExportLimits::supervisor(&puma_hw::IoConfig::puma560())
 }
 
 fn tempdir(what: &str) -> PathBuf {
