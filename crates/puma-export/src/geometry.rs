@@ -11,6 +11,17 @@ use puma_model::{Model, Pose, N_JOINTS};
 /// mass (the links' inertial parameters are the parameter set's).
 pub const LINK_RADIUS_M: [f64; N_JOINTS] = [0.09, 0.07, 0.055, 0.045, 0.035, 0.025];
 
+/// The shapes' materials, name and RGBA: the PUMA's light-grey arm and dark wrist.
+pub const MATERIALS: [(&str, &str); 2] = [
+    ("puma_grey", "0.78 0.78 0.75 1"),
+    ("puma_dark", "0.25 0.25 0.27 1"),
+];
+
+/// The material of link `link_index`'s shapes (0-based): grey up to the elbow, dark beyond.
+pub fn material(link_index: usize) -> &'static str {
+    MATERIALS[usize::from(link_index >= 3)].0
+}
+
 /// Shortest distance between two joints drawn as a cylinder (m): below this they coincide.
 const MIN_SEGMENT_M: f64 = 0.005;
 

@@ -23,7 +23,7 @@
 
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 use puma_model::params::InertiaParams;
-use puma_model::{ArmParams, DhConvention, N_JOINTS};
+use puma_model::{ArmParams, JointVector, Model, N_JOINTS};
 
 use crate::ExportError;
 
@@ -87,17 +87,14 @@ fn triangle_deficit(m: &Matrix3<f64>) -> (f64, Vector3<f64>) {
 }
 
 /// The first joint's axis in link frame 1 (a unit vector): the z axis of the joint's frame,
-/// seen from the link frame the inertia is given in.
-fn first_axis_in_link(params: &ArmParams) -> Vector3<f64> {
-    match params.convention {
-        // Link frame 1 = joint frame 1 * Tz(d) Tx(a) Rx(alpha): z_joint in link axes.
-        DhConvention::Standard => {
-            let alpha = params.joint[0].alpha_deg.to_radians();
-            Vector3::new(0.0, alpha.sin(), alpha.cos())
-        }
-        // Modified DH: link frame 1 = joint frame 1 * Tz(d).
-        DhConvention::Modified => Vector3::z(),
-    }
+/// seen from the link frame the inertia is given in, as the model built from `params` places
+/// them (any convention).
+fn first_axis_in_link(params: &ArmParams) -> Result<Vector3<f64>, ExportError> {
+    let model = Model::from_params(params.clone())?;
+    let q = JointVector::zeros();
+    let joint = model.joint_frames(&q).joints[0].rotation;
+    let link = model.link_frames(&q)[0].rotation;
+    Ok((link.inverse() * joint) * Vector3::z())
 }
 
 /// `params` with every link's inertia physically consistent, and what was changed (nothing for
@@ -107,12 +104,11 @@ pub fn consistent_params(
 ) -> Result<(ArmParams, Vec<InertiaCorrection>), ExportError> {
     let mut out = params.clone();
     let mut changes = Vec::new();
-    for i in 0..N_JOINTS {
-        let joint = &mut out.joint[i];
-        let before = tensor(&joint.inertia_kg_m2);
-        let (deficit, moments) = triangle_deficit(&before);
-        let scale = moments.amax().max(f64::MIN_POSITIVE);
-        if moments.min() < -1e-12 * scale {
+    // No change makes a tensor with a negative principal moment a body's: refused first, by
+    // link, before anything is built from the set.
+    for (i, joint) in params.joint.iter().enumerate() {
+        let moments = SymmetricEigen::new(tensor(&joint.inertia_kg_m2)).eigenvalues;
+        if moments.min() < -1e-12 * moments.amax().max(f64::MIN_POSITIVE) {
             return Err(ExportError::Inertia {
                 link: i + 1,
                 why: format!(
@@ -121,13 +117,19 @@ pub fn consistent_params(
                 ),
             });
         }
+    }
+    for i in 0..N_JOINTS {
+        let joint = &mut out.joint[i];
+        let before = tensor(&joint.inertia_kg_m2);
+        let (deficit, moments) = triangle_deficit(&before);
+        let scale = moments.amax().max(f64::MIN_POSITIVE);
         let mass_needed = joint.mass_kg <= 0.0;
         if deficit <= 0.0 && !mass_needed {
             continue;
         }
         if i == 0 {
             // Turning only about a fixed axis: the moments about the axes across it are free.
-            let a = first_axis_in_link(params);
+            let a = first_axis_in_link(params)?;
             let com = Vector3::from(joint.com_m);
             let com_off_axis = (com - a * a.dot(&com)).norm();
             let across = Matrix3::identity() - a * a.transpose();

@@ -65,6 +65,15 @@ impl ExportLimits {
     }
 }
 
+/// Each joint's Coulomb friction as both formats hold it, one value for both directions: the
+/// mean of the model's two magnitudes (N m).
+pub fn mean_coulomb_nm(model: &puma_model::Model) -> JointVector {
+    let (positive, negative) = model.coulomb_friction();
+    positive
+        .abs()
+        .zip_map(&negative.abs(), |p, n| (p + n) / 2.0)
+}
+
 /// Why an export failed.
 #[derive(Debug, Error)]
 pub enum ExportError {

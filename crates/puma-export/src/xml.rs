@@ -46,6 +46,14 @@ pub(crate) fn quat(pose: &Pose) -> String {
     nums(&[q.w, q.i, q.j, q.k])
 }
 
+/// Writes `text` as an XML comment (`--` may not stand in one: it becomes `-`).
+pub(crate) fn comment(w: &mut XmlWriter, text: &str) -> std::io::Result<()> {
+    w.write_event(quick_xml::events::Event::Comment(
+        quick_xml::events::BytesText::from_escaped(text.replace("--", "-")),
+    ))?;
+    Ok(())
+}
+
 /// The finished document as text.
 pub(crate) fn finish(writer: XmlWriter) -> String {
     let mut text = String::from_utf8(writer.into_inner()).expect("the writer writes UTF-8");

@@ -78,11 +78,13 @@ pub struct CameraCounts {
     pub detected: u64,
     /// Viewers' images published.
     pub images: u64,
-    /// Frames dropped because the node fell more than a few frames behind the arm's clock.
+    /// Frames skipped because the camera's thread was still busy when a later exposure ended
+    /// (the newest is taken).
     pub dropped: u64,
     /// Frames detected only after their delivery time (published late).
     pub late: u64,
-    /// Frames that could not be exposed (the arm's pose over the exposure unknown).
+    /// Frames that could not be exposed (the arm's pose over the exposure unknown) or detected
+    /// in, or not handed to a camera thread that ended.
     pub capture_errors: u64,
     /// Frames an injected fault dropped or froze.
     pub faulted: u64,

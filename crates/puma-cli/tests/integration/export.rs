@@ -235,11 +235,11 @@ fn mujoco_loads_the_mjcf_and_computes_what_puma_model_does_with_the_armature() {
         ] {
             close_vec(&described[key], ours, what);
         }
-        let (pos, neg) = model.coulomb_friction();
-        let mean: Vec<f64> = (0..N_JOINTS)
-            .map(|i| (pos[i].abs() + neg[i].abs()) / 2.0)
-            .collect();
-        close_vec(&described["frictionloss"], &mean, "friction loss");
+        close_vec(
+            &described["frictionloss"],
+            puma_export::mean_coulomb_nm(&model).as_slice(),
+            "friction loss",
+        );
         let limits = puma_cli_limits();
         // MuJoCo's XML reader keeps about 15 digits.
         for (i, range) in described["ctrlrange"]
