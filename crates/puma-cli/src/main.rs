@@ -16,6 +16,7 @@ use puma_experiment::experiment;
 use puma_model::{ArmParams, Model};
 
 mod bench;
+mod bridges;
 mod calibrate_cmd;
 mod camera_node;
 mod export_cmd;
@@ -234,6 +235,8 @@ enum Command {
         net: serve_cmd::NetArgs,
         #[command(flatten)]
         control: serve_cmd::ControlArgs,
+        #[command(flatten)]
+        bridges: bridges::BridgeArgs,
     },
     /// Run one network node on its own (for a network of PCs).
     Node {
@@ -294,6 +297,14 @@ enum NodeCommand {
         net: serve_cmd::NetArgs,
         #[command(flatten)]
         camera: serve_cmd::CameraArgs,
+    },
+    /// The bridges on a PC of their own: ROS 2 (`--ros2`), a Zenoh client of the arm's nodes
+    /// like any other.
+    Bridge {
+        #[command(flatten)]
+        net: serve_cmd::NetArgs,
+        #[command(flatten)]
+        bridges: bridges::BridgeArgs,
     },
 }
 
@@ -526,7 +537,11 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 return Ok(ExitCode::from(1));
             }
         }
-        Command::Serve { net, control } => serve_cmd::serve(&model, &plant, &net, &control)?,
+        Command::Serve {
+            net,
+            control,
+            bridges,
+        } => serve_cmd::serve(&model, &plant, &net, &control, &bridges)?,
         Command::Node { node } => match node {
             NodeCommand::Control { net, control } => {
                 serve_cmd::control_node(&model, &plant, &net, &control)?
@@ -538,6 +553,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 tool,
             } => serve_cmd::task_node(&model, &net, serve_plan, tool.as_deref())?,
             NodeCommand::Camera { net, camera } => serve_cmd::camera_node(&plant, &net, &camera)?,
+            NodeCommand::Bridge { net, bridges } => serve_cmd::bridge_node(&model, &net, &bridges)?,
         },
         Command::Bench { json, quick } => {
             let effort = if quick {

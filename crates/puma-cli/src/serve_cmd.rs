@@ -320,10 +320,12 @@ pub fn serve(
     plant: &ArmParams,
     net: &NetArgs,
     control_args: &ControlArgs,
+    bridge_args: &crate::bridges::BridgeArgs,
 ) -> anyhow::Result<()> {
     let keys = Keys::new(&net.arm)?;
     let options = net_options(net, true);
     let (arm, truth) = start_arm(model, plant, control_args)?;
+    let bare_model = model;
     let model = &with_tool(model, load_tool(control_args.tool.as_deref())?.as_ref());
     let session = open_session(&options)?;
     let cameras = start_cameras(&session, &keys, plant, control_args, truth)?;
@@ -351,7 +353,10 @@ pub fn serve(
         control_args.state_rate,
         keys.task("*"),
     );
+    // The bridges after the nodes: the model they show is the arm's, without the tool.
+    let bridges = crate::bridges::Bridges::start(&session, &keys, &bare_model, bridge_args)?;
     wait_for_stop(net)?;
+    bridges.finish()?;
     drop(tasks);
     drop(planner);
     report_refused_detections(&camera_feed);
@@ -419,6 +424,24 @@ pub fn task_node(
     wait_for_stop(net)?;
     drop(_tasks);
     report_refused_detections(&camera_feed);
+    puma_net::close_session(session);
+    Ok(())
+}
+
+/// `puma node bridge`: the bridges on their own, for the arm whose model is `model`.
+pub fn bridge_node(
+    model: &Model,
+    net: &NetArgs,
+    bridge_args: &crate::bridges::BridgeArgs,
+) -> anyhow::Result<()> {
+    let keys = Keys::new(&net.arm)?;
+    if !bridge_args.ros2 {
+        anyhow::bail!("puma node bridge: no bridge asked for (--ros2)");
+    }
+    let session = open_session(&net_options(net, false))?;
+    let bridges = crate::bridges::Bridges::start(&session, &keys, model, bridge_args)?;
+    wait_for_stop(net)?;
+    bridges.finish()?;
     puma_net::close_session(session);
     Ok(())
 }

@@ -19,6 +19,11 @@ use crate::geometry::{base_plate, link_cylinders, material, MATERIALS};
 use crate::xml::{comment, finish, num, rpy, vec3, writer, XmlWriter};
 use crate::{mean_coulomb_nm, ExportError, ExportLimits};
 
+/// The root link, fixed to the world.
+pub const BASE_LINK: &str = "base_link";
+/// The link at the flange frame (a fixed joint after `link6`).
+pub const FLANGE_LINK: &str = "flange";
+
 /// The name of joint `i` (0-based) in the exported files.
 pub fn joint_name(i: usize) -> String {
     format!("joint{}", i + 1)
@@ -89,7 +94,7 @@ pub fn urdf(model: &Model, limits: &ExportLimits) -> Result<String, ExportError>
             }
             let plate = base_plate(model);
             w.create_element("link")
-                .with_attribute(("name", "base_link"))
+                .with_attribute(("name", BASE_LINK))
                 .write_inner_content(|w| {
                     for element in ["visual", "collision"] {
                         w.create_element(element).write_inner_content(|w| {
@@ -115,7 +120,7 @@ pub fn urdf(model: &Model, limits: &ExportLimits) -> Result<String, ExportError>
             let friction = mean_coulomb_nm(model);
             for i in 0..N_JOINTS {
                 let parent = if i == 0 {
-                    "base_link".to_string()
+                    BASE_LINK.to_string()
                 } else {
                     link_name(i - 1)
                 };
@@ -180,13 +185,13 @@ pub fn urdf(model: &Model, limits: &ExportLimits) -> Result<String, ExportError>
                         .with_attribute(("link", link_name(N_JOINTS - 1).as_str()))
                         .write_empty()?;
                     w.create_element("child")
-                        .with_attribute(("link", "flange"))
+                        .with_attribute(("link", FLANGE_LINK))
                         .write_empty()?;
                     origin(w, model.flange_in_joint6())?;
                     Ok::<(), std::io::Error>(())
                 })?;
             w.create_element("link")
-                .with_attribute(("name", "flange"))
+                .with_attribute(("name", FLANGE_LINK))
                 .write_empty()?;
             Ok::<(), std::io::Error>(())
         })?;

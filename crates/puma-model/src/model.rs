@@ -488,6 +488,13 @@ impl Model {
         self.joint_step(joint_index, self.offsets_rad[joint_index])
     }
 
+    /// Joint frame `joint_index` in joint frame `joint_index - 1` (the world for the first)
+    /// with the joint at `q_rad`: [`Model::joint_placement`] turned by `q_rad` about its z
+    /// axis, what a URDF joint's transform is (`/tf` publishes these).
+    pub fn joint_transform(&self, joint_index: usize, q_rad: f64) -> Pose {
+        self.joint_step(joint_index, q_rad + self.offsets_rad[joint_index])
+    }
+
     /// The flange (tool) frame in joint frame 6.
     pub fn flange_in_joint6(&self) -> &Pose {
         &self.flange_in_j6

@@ -1,0 +1,72 @@
+//! The bridges to other ecosystems a node can run beside the arm's nodes: ROS 2 over
+//! rmw_zenoh's wire format (`--ros2`).
+
+use puma_model::Model;
+use puma_net::Keys;
+
+/// `--ros2` and its options.
+#[derive(clap::Args, Debug, Clone, Default)]
+pub struct BridgeArgs {
+    /// Put the arm on the ROS 2 graph (rmw_zenoh's wire format on this Zenoh network): a node
+    /// `/openpuma` publishing /joint_states, /robot_description and /tf, following
+    /// JointTrajectory messages on --ros2-trajectory-topic.
+    #[arg(long)]
+    pub ros2: bool,
+    /// The ROS 2 domain (default: ROS_DOMAIN_ID, else 0).
+    #[arg(long, value_name = "N", requires = "ros2")]
+    pub ros2_domain: Option<u32>,
+    /// Where trajectory_msgs/msg/JointTrajectory messages are followed.
+    #[arg(long, value_name = "TOPIC", requires = "ros2", default_value = puma_ros2::DEFAULT_TRAJECTORY_TOPIC)]
+    pub ros2_trajectory_topic: String,
+}
+
+/// The running bridges.
+pub struct Bridges {
+    ros2: Option<puma_ros2::Ros2Bridge>,
+}
+
+impl Bridges {
+    /// Starts the bridges `args` asks for on `session`, for the arm `keys` whose model is
+    /// `model`.
+    pub fn start(
+        session: &puma_net::zenoh::Session,
+        keys: &Keys,
+        model: &Model,
+        args: &BridgeArgs,
+    ) -> anyhow::Result<Self> {
+        let ros2 = if args.ros2 {
+            let options = puma_ros2::Ros2Options {
+                domain_id: puma_ros2::domain_id(args.ros2_domain)?,
+                trajectory_topic: args.ros2_trajectory_topic.clone(),
+                ..puma_ros2::Ros2Options::default()
+            };
+            let bridge =
+                puma_ros2::Ros2Bridge::start(session, keys, model.clone(), urdf(model)?, &options)?;
+            eprintln!(
+                "puma ros2: node {}{} on domain {}: {}",
+                if options.namespace == "/" { "/" } else { "" },
+                options.node_name,
+                options.domain_id,
+                serde_json::to_string(bridge.keys())?
+            );
+            Some(bridge)
+        } else {
+            None
+        };
+        Ok(Self { ros2 })
+    }
+
+    /// Stops the bridges, saying what they did.
+    pub fn finish(self) -> anyhow::Result<()> {
+        if let Some(bridge) = self.ros2 {
+            eprintln!("puma ros2: {}", serde_json::to_string(&bridge.summary())?);
+        }
+        Ok(())
+    }
+}
+
+/// The URDF `puma export urdf` writes for `model`, with the supervisor's limits.
+fn urdf(model: &Model) -> anyhow::Result<String> {
+    let limits = puma_export::ExportLimits::supervisor(&puma_hw::IoConfig::puma560());
+    Ok(puma_export::urdf::urdf(model, &limits)?)
+}
