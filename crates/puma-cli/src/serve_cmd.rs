@@ -354,7 +354,7 @@ pub fn serve(
         keys.task("*"),
     );
     // The bridges after the nodes: the model they show is the arm's, without the tool.
-    let bridges = crate::bridges::Bridges::start(&session, &keys, &bare_model, bridge_args)?;
+    let bridges = crate::bridges::Bridges::start(&session, &keys, bare_model, bridge_args)?;
     wait_for_stop(net)?;
     bridges.finish()?;
     drop(tasks);

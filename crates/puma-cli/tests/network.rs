@@ -1269,3 +1269,74 @@ fn injected_camera_faults_freeze_and_blind_the_served_cameras() {
     }
     assert!(seen[..first_repeat].iter().all(|d| stamp(d) < 2.0));
 }
+
+/// `puma serve --ros2` seen and commanded by an independent ROS 2 client (eclipse-zenoh,
+/// rosbags' CDR and type hashes, Pinocchio's kinematics of the published URDF): liveliness
+/// tokens, the late-joining robot description, joint states and transforms against the arm's
+/// own state, a trajectory followed; the bridge's refusals are in its log.
+#[test]
+fn the_arm_is_a_ros2_node_an_independent_client_sees_and_commands() {
+    let _h = harness();
+    python_has_zenoh();
+    let dir = std::env::temp_dir().join(format!("puma-ros2-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let urdf = dir.join("puma560.urdf");
+    let export = common::run(
+        Command::new(env!("CARGO_BIN_EXE_puma"))
+            .args(["export", "urdf", "--out"])
+            .arg(&urdf),
+        Duration::from_secs(60),
+        "puma export urdf",
+    );
+    assert!(export.status.success(), "{}", export.stderr);
+    let (endpoint, serve) = serve("puma serve --ros2", &["--ros2", "--ros2-domain", "7"]);
+    let out = python(
+        &[
+            "crates/puma-cli/tests/peers/ros2_peer.py",
+            "--endpoint",
+            &endpoint,
+            "--domain",
+            "7",
+            "--urdf",
+            urdf.to_str().unwrap(),
+        ],
+        Duration::from_secs(300),
+        "the ROS 2 peer (ros2_peer.py; needs pip install -r clients/python/requirements.txt)",
+    );
+    let served = serve.terminate(Duration::from_secs(30));
+    assert!(
+        out.status.success(),
+        "ROS 2 peer failed:\n{}\n{}\npuma serve:\n{}",
+        out.stdout,
+        out.stderr,
+        served.stderr
+    );
+    println!("{}", out.stdout.trim());
+    let figures: Value = serde_json::from_str(out.stdout.lines().last().unwrap()).unwrap();
+    assert_eq!(figures["tokens"], 5, "{figures}");
+    assert!(
+        figures["tf_max_error"].as_f64().unwrap() < 1e-9,
+        "{figures}"
+    );
+    let log = &served.stderr;
+    assert!(
+        log.contains("trajectory refused: joint_names [\"joint1\", \"joint2\", \"joint3\", \"joint4\", \"joint5\"]"),
+        "{log}"
+    );
+    assert!(
+        log.contains("trajectory refused: points[1].time_from_start 1 s: must be later than 2 s"),
+        "{log}"
+    );
+    assert!(log.contains("puma ros2: trajectory followed"), "{log}");
+    let summary = log
+        .lines()
+        .filter_map(|l| l.strip_prefix("puma ros2: {\"joint_states\""))
+        .next_back()
+        .map(|rest| serde_json::from_str::<Value>(&format!("{{\"joint_states\"{rest}")).unwrap())
+        .expect("the bridge's summary line");
+    assert_eq!(summary["trajectories"], 3, "{summary}");
+    assert_eq!(summary["trajectories_refused"], 2, "{summary}");
+    assert_eq!(summary["trajectories_followed"], 1, "{summary}");
+    assert_eq!(summary["publish_errors"], 0, "{summary}");
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -146,7 +146,9 @@ impl RosNode {
             .liveliness()
             .declare_token(token_key.clone())
             .wait()
-            .map_err(|e| anyhow::anyhow!("declaring the node's liveliness token {token_key}: {e}"))?;
+            .map_err(|e| {
+                anyhow::anyhow!("declaring the node's liveliness token {token_key}: {e}")
+            })?;
         Ok(Self {
             session: session.clone(),
             domain_id,
@@ -170,7 +172,11 @@ impl RosNode {
         let id = self.next_entity_id.fetch_add(1, Ordering::Relaxed);
         let dds = M::TYPE.dds_name();
         let zid = self.session.zid();
-        let key = format!("{}/{}/{dds}/{hash}", self.domain_id, topic.trim_matches('/'));
+        let key = format!(
+            "{}/{}/{dds}/{hash}",
+            self.domain_id,
+            topic.trim_matches('/')
+        );
         let token_key = format!(
             "{ADMIN_SPACE}/{domain}/{zid}/{NODE_ID}/{id}/{kind}/{ESCAPE}/{ns}/{name}/{topic}/{dds}/{hash}/{qos}",
             domain = self.domain_id,
@@ -185,7 +191,9 @@ impl RosNode {
             .liveliness()
             .declare_token(token_key.clone())
             .wait()
-            .map_err(|e| anyhow::anyhow!("declaring {topic}'s liveliness token {token_key}: {e}"))?;
+            .map_err(|e| {
+                anyhow::anyhow!("declaring {topic}'s liveliness token {token_key}: {e}")
+            })?;
         Ok(Endpoint {
             key,
             gid: gid(&zid.to_le_bytes(), id),
@@ -240,8 +248,11 @@ impl RosNode {
         topic: &str,
         on_message: impl Fn(Result<M, String>) + Send + Sync + 'static,
     ) -> anyhow::Result<RosSubscription> {
-        let endpoint =
-            self.endpoint::<M>(topic, EndpointKind::Subscription, TopicQos::Stream { depth: 10 })?;
+        let endpoint = self.endpoint::<M>(
+            topic,
+            EndpointKind::Subscription,
+            TopicQos::Stream { depth: 10 },
+        )?;
         // Any type hash, so that a publisher with another definition of the type is told so
         // instead of being silently unheard.
         let (prefix, our_hash) = endpoint

@@ -211,7 +211,9 @@ impl Ros2Bridge {
                 }) {
                     Ok(path) => send_follow(&session, &follow_key, path, counters.clone()),
                     Err(reason) => {
-                        counters.trajectories_refused.fetch_add(1, Ordering::Relaxed);
+                        counters
+                            .trajectories_refused
+                            .fetch_add(1, Ordering::Relaxed);
                         eprintln!("puma ros2: trajectory refused: {reason}");
                     }
                 }
@@ -244,7 +246,10 @@ impl Ros2Bridge {
                         .map(|_| counters.joint_states.fetch_add(1, Ordering::Relaxed))
                         .and_then(|_| {
                             let stamp = Time::from_unix_ns(state.published_unix_ns);
-                            tf.publish(&frames::link_transforms(&model, &state.q_rad, stamp), stamp_ns)
+                            tf.publish(
+                                &frames::link_transforms(&model, &state.q_rad, stamp),
+                                stamp_ns,
+                            )
                         })
                         .map(|_| counters.tf.fetch_add(1, Ordering::Relaxed));
                     if let Err(e) = published {
@@ -309,10 +314,7 @@ fn send_follow(
                 self.counters
                     .trajectories_followed
                     .fetch_add(1, Ordering::Relaxed);
-                eprintln!(
-                    "puma ros2: trajectory followed (task {})",
-                    reply["task_id"]
-                );
+                eprintln!("puma ros2: trajectory followed (task {})", reply["task_id"]);
             } else {
                 self.counters
                     .trajectories_failed
