@@ -18,6 +18,7 @@
 pub mod geometry;
 pub mod inertia;
 pub mod mjcf;
+pub mod ros;
 pub mod urdf;
 mod xml;
 

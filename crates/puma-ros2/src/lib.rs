@@ -9,7 +9,7 @@
 //! * `/robot_description` (`std_msgs/msg/String`, transient local: the exported URDF, what
 //!   robot_state_publisher offers),
 //! * `/tf` (`tf2_msgs/msg/TFMessage`): every link of the URDF and the flange, so RViz's robot
-//!   model needs nothing else ([`frames`]),
+//!   model needs nothing else ([`puma_export::ros`]),
 //!
 //! and follows `trajectory_msgs/msg/JointTrajectory` on
 //! `/joint_trajectory_controller/joint_trajectory` (the topic interface of ros2_controllers'
@@ -19,7 +19,6 @@
 
 #![deny(missing_docs)]
 
-pub mod frames;
 pub mod graph;
 pub mod trajectory;
 
@@ -28,6 +27,7 @@ use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use graph::{RosNode, RosPublisher, RosSubscription, TopicQos};
+use puma_export::ros;
 use puma_model::{Model, N_JOINTS};
 use puma_net::zenoh::{Session, Wait};
 use puma_net::Keys;
@@ -241,15 +241,16 @@ impl Ros2Bridge {
                     };
                     *present.lock().unwrap_or_else(|e| e.into_inner()) = Some(state.q_rad);
                     let stamp_ns = state.published_unix_ns as i64;
+                    // Stamped with the state's publication time: ROS 2's clock is the wall clock
+                    // unless a simulation clock is in use.
+                    let stamp = Time::from_unix_ns(state.published_unix_ns);
+                    let message =
+                        ros::joint_state(stamp, &state.q_rad, &state.qd_rad_s, &state.tau_nm);
                     let published = joint_states
-                        .publish(&frames::joint_state(&state), stamp_ns)
+                        .publish(&message, stamp_ns)
                         .map(|_| counters.joint_states.fetch_add(1, Ordering::Relaxed))
                         .and_then(|_| {
-                            let stamp = Time::from_unix_ns(state.published_unix_ns);
-                            tf.publish(
-                                &frames::link_transforms(&model, &state.q_rad, stamp),
-                                stamp_ns,
-                            )
+                            tf.publish(&ros::link_transforms(&model, &state.q_rad, stamp), stamp_ns)
                         })
                         .map(|_| counters.tf.fetch_add(1, Ordering::Relaxed));
                     if let Err(e) = published {

@@ -19,7 +19,7 @@ use puma_model::N_JOINTS;
 use puma_rosmsg::JointTrajectory;
 use puma_tasks::wire::PathSpec;
 
-use crate::frames::joint_names;
+use puma_export::ros::joint_names;
 
 /// Longest wait for a trajectory stamped in the future (s).
 pub const MAX_START_DELAY_S: f64 = 60.0;

@@ -1,33 +1,38 @@
-//! The arm's state as ROS 2 messages: `sensor_msgs/JointState` and the transforms of every link
-//! of the exported URDF (what robot_state_publisher would compute from the two), so RViz and
-//! Foxglove show the arm from `/robot_description` and `/tf` alone.
+//! The arm at a state as ROS 2 messages: `sensor_msgs/JointState` with the URDF's joint names,
+//! and the transforms of every link of the URDF (what robot_state_publisher would compute from
+//! the two), so RViz and Foxglove show the arm from `/robot_description` and `/tf` alone. The
+//! ROS 2 bridge publishes them live and the servo log writes them into its MCAP files.
 
 use nalgebra::UnitQuaternion;
-use puma_export::urdf::{joint_name, link_name, BASE_LINK, FLANGE_LINK};
 use puma_model::{Model, Pose, N_JOINTS};
 use puma_rosmsg::{
     Header, JointState, Quaternion, TfMessage, Time, Transform, TransformStamped, Vector3,
 };
-use puma_tasks::wire::ArmState;
+
+use crate::urdf::{joint_name, link_name, BASE_LINK, FLANGE_LINK};
 
 /// The joint names of the exported URDF, in the joints' order.
 pub fn joint_names() -> [String; N_JOINTS] {
     std::array::from_fn(joint_name)
 }
 
-/// `/joint_states` from the arm's state: measured positions and velocities, the commanded
-/// torques as efforts (the arm has no torque sensors), stamped with the state's publication
-/// time (ROS 2's clock is the wall clock unless a simulation clock is in use).
-pub fn joint_state(state: &ArmState) -> JointState {
+/// A joint state at `stamp`: measured positions (rad) and velocities (rad/s), and as efforts
+/// the commanded torques (N m; the arm has no joint torque sensors).
+pub fn joint_state(
+    stamp: Time,
+    q_rad: &[f64; N_JOINTS],
+    qd_rad_s: &[f64; N_JOINTS],
+    tau_nm: &[f64; N_JOINTS],
+) -> JointState {
     JointState {
         header: Header {
-            stamp: Time::from_unix_ns(state.published_unix_ns),
+            stamp,
             frame_id: String::new(),
         },
         name: joint_names().to_vec(),
-        position: state.q_rad.to_vec(),
-        velocity: state.qd_rad_s.to_vec(),
-        effort: state.tau_nm.to_vec(),
+        position: q_rad.to_vec(),
+        velocity: qd_rad_s.to_vec(),
+        effort: tau_nm.to_vec(),
     }
 }
 

@@ -1,5 +1,5 @@
+use puma_export::ros::{joint_state, link_transforms};
 use puma_model::{ArmParams, JointVector, Model};
-use puma_ros2::frames::{joint_state, link_transforms};
 use puma_rosmsg::Time;
 
 fn model() -> Model {
@@ -54,30 +54,21 @@ fn the_link_transforms_compose_to_the_models_flange_pose() {
 }
 
 #[test]
-fn a_joint_state_carries_the_states_figures_in_the_urdfs_joint_order() {
-    let state: puma_tasks::wire::ArmState = serde_json::from_value(serde_json::json!({
-        "version": 1, "t_s": 1.0, "state": "holding", "fault": null, "fault_detail": null,
-        "controller": "pd", "q_rad": [0.1, 0.2, 0.3, 0.4, 0.5, 0.6],
-        "qd_rad_s": [1.0, 2.0, 3.0, 4.0, 5.0, 6.0], "q_des_rad": [0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-        "tau_nm": [10.0, 20.0, 30.0, 40.0, 50.0, 60.0], "ticks": 1, "commands_handled": 0,
-        "rejected_commands": 0, "last_rejection": null, "log_dropped": 0,
-        "motion": serde_json::to_value(puma_servo::MotionStats::default()).unwrap(),
-        "published_unix_ns": 1_700_000_000_250_000_000u64,
-    }))
-    .unwrap();
-    let js = joint_state(&state);
+fn a_joint_state_carries_the_figures_in_the_urdfs_joint_order() {
+    let stamp = Time {
+        sec: 1_700_000_000,
+        nanosec: 250_000_000,
+    };
+    let q = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6];
+    let qd = [1.0, 2.0, 3.0, 4.0, 5.0, 6.0];
+    let tau = [10.0, 20.0, 30.0, 40.0, 50.0, 60.0];
+    let js = joint_state(stamp, &q, &qd, &tau);
     assert_eq!(
         js.name,
         ["joint1", "joint2", "joint3", "joint4", "joint5", "joint6"]
     );
-    assert_eq!(js.position, state.q_rad);
-    assert_eq!(js.velocity, state.qd_rad_s);
-    assert_eq!(js.effort, state.tau_nm);
-    assert_eq!(
-        js.header.stamp,
-        Time {
-            sec: 1_700_000_000,
-            nanosec: 250_000_000
-        }
-    );
+    assert_eq!(js.position, q);
+    assert_eq!(js.velocity, qd);
+    assert_eq!(js.effort, tau);
+    assert_eq!(js.header.stamp, stamp);
 }
