@@ -1,7 +1,9 @@
 //! The tick log. Every tick's record goes into a bounded lock-free ring (`ring`); a
 //! non-real-time thread drains it (`drain`) to MCAP (`mcap_out`: zstd-compressed chunks of CDR
-//! messages (floats as `float32` but the arm time) with their ROS 2 message definition as schema, which Foxglove Studio decodes
-//! without plugins; optionally rotating by size with retention limits) and optionally CSV
+//! messages (floats as `float32` but the arm time) with their ROS 2 message definition as
+//! schema, which Foxglove Studio decodes without plugins, beside the ROS 2 topics a player
+//! shows the arm with (`ros_topics`); optionally rotating by size with retention limits) and
+//! optionally CSV
 //! (`csv_out`). The record's layout is derived once from `TickRecord` (`columns`); `read`
 //! brings logs back. Every record is accounted for: written, dropped when the ring is full, or
 //! unwritten after a write error, and the counts are in every summary, never silent.
@@ -18,6 +20,7 @@ pub mod mcap_out;
 pub mod read;
 mod record;
 mod ring;
+pub mod ros_topics;
 
 pub use csv_out::read_csv_rows;
 pub use drain::LogSummary;
@@ -25,6 +28,7 @@ pub use mcap_out::{Compression, Rotation};
 pub use read::{log_files, read_mcap, read_mcaps, LogTable};
 pub use record::TickRecord;
 pub use ring::{LogCounters, LogProducer};
+pub use ros_topics::RosTopics;
 
 use columns::Layout;
 use csv_out::CsvOut;
@@ -70,10 +74,15 @@ pub struct LogDrain {
     stop: Arc<AtomicBool>,
 }
 
-/// Creates the ring (capacity in records) and the drain thread. Files and folders that cannot
-/// be created are an error here, before the loop starts; later write errors are reported by
-/// the thread and in the summary.
-pub fn log_ring(capacity: usize, files: LogFiles) -> std::io::Result<(LogProducer, LogDrain)> {
+/// Creates the ring (capacity in records) and the drain thread; the MCAP files carry the ROS 2
+/// topics `ros` describes, if given. Files and folders that cannot be created are an error
+/// here, before the loop starts; later write errors are reported by the thread and in the
+/// summary.
+pub fn log_ring(
+    capacity: usize,
+    files: LogFiles,
+    ros: Option<RosTopics>,
+) -> std::io::Result<(LogProducer, LogDrain)> {
     let layout = Layout::of(&TickRecord::default()).map_err(std::io::Error::other)?;
     let stored = Layout::stored(&TickRecord::default()).map_err(std::io::Error::other)?;
     let mcap = match &files.mcap {
@@ -82,6 +91,7 @@ pub fn log_ring(capacity: usize, files: LogFiles) -> std::io::Result<(LogProduce
             files.rotation,
             files.compression,
             &stored,
+            ros,
         )?),
         None => None,
     };

@@ -27,7 +27,7 @@ fn peers_script() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/peers/model_peers.py")
 }
 
-fn export(params: &str, format: &str, dir: &Path) -> (PathBuf, String) {
+pub(crate) fn export(params: &str, format: &str, dir: &Path) -> (PathBuf, String) {
     let out = dir.join(format!("{params}.{format}"));
     let done = crate::common::run(
         Command::new(env!("CARGO_BIN_EXE_puma")).args([
@@ -307,7 +307,7 @@ fn puma_cli_limits() -> puma_export::ExportLimits {
     puma_export::ExportLimits::supervisor(&puma_hw::IoConfig::puma560())
 }
 
-fn tempdir(what: &str) -> PathBuf {
+pub(crate) fn tempdir(what: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("puma-export-{what}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();

@@ -11,3 +11,4 @@ mod experiment;
 mod export;
 mod fault_campaign_cli;
 mod parameter_sets;
+mod ros2_log;

@@ -4,7 +4,8 @@
 //! files are `<stem>-000001.mcap`, `<stem>-000002.mcap`, ... (numbers continue after the
 //! highest already in the folder, so a restarted program never overwrites), a file is closed
 //! at the first chunk boundary past the size limit and the next record opens the next file, and
-//! the oldest files are deleted beyond the retention limits.
+//! the oldest files are deleted beyond the retention limits. Each file also carries the ROS 2
+//! topics of [`super::ros_topics`] (`/robot_description`, `/joint_states`, `/tf`).
 
 use std::fs::File;
 use std::io::{BufWriter, Seek, SeekFrom, Write};
@@ -15,6 +16,8 @@ use std::sync::{Arc, Mutex};
 use serde::Serialize;
 
 use super::columns::{encode_cdr, Layout};
+use super::record::TickRecord;
+use super::ros_topics::{RosChannels, RosTopics};
 
 /// Topic of the tick messages.
 pub const TOPIC: &str = "/puma/servo/tick";
@@ -190,6 +193,7 @@ impl Seek for Counted {
 struct OpenFile {
     writer: mcap::Writer<Counted>,
     channel: u16,
+    ros: Option<RosChannels>,
     path: PathBuf,
     len: Arc<AtomicU64>,
     failed: Arc<Mutex<Option<std::io::Error>>>,
@@ -219,6 +223,7 @@ pub struct McapOut {
     rotation: Option<Rotation>,
     compression: Compression,
     schema: String,
+    ros: Option<RosTopics>,
     open: Option<OpenFile>,
     next_index: u64,
     sequence: u32,
@@ -244,6 +249,7 @@ impl McapOut {
         rotation: Option<Rotation>,
         compression: Compression,
         layout: &Layout,
+        ros: Option<RosTopics>,
     ) -> std::io::Result<McapOut> {
         if let Some(r) = &rotation {
             r.validate()
@@ -266,6 +272,7 @@ impl McapOut {
             rotation,
             compression,
             schema: layout.ros2msg(),
+            ros,
             open: None,
             next_index,
             sequence: 0,
@@ -299,14 +306,11 @@ impl McapOut {
         self.open.as_ref().map_or(0, |f| f.records)
     }
 
-    /// Writes one record (opening a file if none is open). When the file reaches its size
-    /// limit it is closed and returned; the next record opens the next file. On an error the
-    /// open file is abandoned and the failure says how many records it took with it.
-    pub fn write<T: Serialize>(
-        &mut self,
-        record: &T,
-        time_ns: u64,
-    ) -> Result<Option<Closed>, Failure> {
+    /// Writes one record (opening a file if none is open), and the ROS 2 topics it brings.
+    /// When the file reaches its size limit it is closed and returned; the next record opens
+    /// the next file. On an error the open file is abandoned and the failure says how many
+    /// records it took with it.
+    pub fn write(&mut self, record: &TickRecord, time_ns: u64) -> Result<Option<Closed>, Failure> {
         if self.open.is_none() {
             let file = self
                 .open_next()
@@ -334,6 +338,27 @@ impl McapOut {
                     )
                     .map_err(|e| mcap_error(e, &file.path))
             });
+        let written = written.and_then(|()| {
+            let (Some(topics), Some(channels)) = (&self.ros, file.ros.as_mut()) else {
+                return Ok(());
+            };
+            let writer = &mut file.writer;
+            let path = &file.path;
+            let sequence = self.sequence;
+            topics.messages(channels, record, &mut self.buf, |m| {
+                writer
+                    .write_to_known_channel(
+                        &mcap::records::MessageHeader {
+                            channel_id: m.channel,
+                            sequence,
+                            log_time: time_ns,
+                            publish_time: time_ns,
+                        },
+                        m.bytes,
+                    )
+                    .map_err(|e| mcap_error(e, path))
+            })
+        });
         let written = written.and_then(|()| match file.take_error() {
             Some(e) => Err(with_path(e, "writing", &file.path)),
             None => Ok(()),
@@ -470,12 +495,21 @@ impl McapOut {
         let channel = writer
             .add_channel(schema, TOPIC, "cdr", &Default::default())
             .map_err(|e| mcap_error(e, &path))?;
+        let ros = match &self.ros {
+            Some(topics) => Some(
+                topics
+                    .add_channels(&mut writer)
+                    .map_err(|e| mcap_error(e, &path))?,
+            ),
+            None => None,
+        };
         if let Some(e) = failed.lock().unwrap_or_else(|p| p.into_inner()).take() {
             return Err(with_path(e, "writing", &path));
         }
         Ok(OpenFile {
             writer,
             channel,
+            ros,
             path,
             len,
             failed,

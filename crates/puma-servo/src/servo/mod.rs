@@ -163,7 +163,17 @@ impl<A: ArmIo + CycleClock, C: Controller> ServoLoop<A, C> {
                 conversion.max_joint_torque_nm,
             )
         });
-        let (log, drain) = log_ring(config.log_capacity, config.log.clone())?;
+        // The URDF `puma export urdf` writes, so a log replays the arm in 3D.
+        let ros = match config.log.mcap {
+            Some(_) => {
+                let urdf =
+                    puma_export::urdf::urdf(&model, &puma_export::ExportLimits::supervisor(io))
+                        .map_err(std::io::Error::other)?;
+                Some(crate::log::RosTopics::new(model.clone(), urdf))
+            }
+            None => None,
+        };
+        let (log, drain) = log_ring(config.log_capacity, config.log.clone(), ros)?;
         let (port, handle) = CommandPort::new();
         let clock = TickClock::new(
             config.rate_hz,

@@ -83,7 +83,7 @@ fn assert_row(table: &puma_servo::log::LogTable, row: usize, r: &TickRecord) {
 /// Pushes `n` records through a ring into `files` (waiting for room: the ring is small and the
 /// test must not drop) and returns the summary.
 fn log_records(files: LogFiles, n: u64) -> puma_servo::LogSummary {
-    let (mut producer, drain) = log_ring(1 << 14, files).unwrap();
+    let (mut producer, drain) = log_ring(1 << 14, files, None).unwrap();
     for k in 0..n {
         // A test is not the servo tick: it may wait for the drain thread to make room.
         let mut waited = 0;
@@ -298,7 +298,7 @@ fn a_full_ring_counts_every_record_it_drops() {
         mcap: Some(dir.join("run.mcap")),
         ..LogFiles::default()
     };
-    let (mut producer, drain) = log_ring(8, files).unwrap();
+    let (mut producer, drain) = log_ring(8, files, None).unwrap();
     for k in 0..10_000 {
         producer.push(record(k));
     }
@@ -358,6 +358,7 @@ fn a_rotating_log_resumes_in_a_new_file_after_a_write_error() {
     let (mut producer, drain) = log_ring(
         1 << 16,
         LogFiles::rotating(&dir, rotation(16 << 10, 1 << 30, 1000)),
+        None,
     )
     .unwrap();
     let mut k = 0u64;
@@ -454,6 +455,7 @@ fn a_drain_dropped_without_finish_still_writes_every_record() {
             mcap: Some(path.clone()),
             ..LogFiles::default()
         },
+        None,
     )
     .unwrap();
     let n = 3000;
