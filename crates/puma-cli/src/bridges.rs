@@ -1,5 +1,5 @@
 //! The bridges to other ecosystems a node can run beside the arm's nodes: ROS 2 over
-//! rmw_zenoh's wire format (`--ros2`).
+//! rmw_zenoh's wire format (`--ros2`) and a Foxglove WebSocket server (`--foxglove`).
 
 use puma_model::Model;
 use puma_net::Keys;
@@ -18,11 +18,17 @@ pub struct BridgeArgs {
     /// Where trajectory_msgs/msg/JointTrajectory messages are followed.
     #[arg(long, value_name = "TOPIC", requires = "ros2", default_value = puma_ros2::DEFAULT_TRAJECTORY_TOPIC)]
     pub ros2_trajectory_topic: String,
+    /// Serve Foxglove's WebSocket protocol on ADDR (default 127.0.0.1:8765): the URDF, joint
+    /// states and transforms for the 3D panel, tracking errors and torques, events. Open it in
+    /// Foxglove with "Open connection" -> ws://ADDR.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = puma_foxglove::DEFAULT_ADDRESS)]
+    pub foxglove: Option<std::net::SocketAddr>,
 }
 
 /// The running bridges.
 pub struct Bridges {
     ros2: Option<puma_ros2::Ros2Bridge>,
+    foxglove: Option<puma_foxglove::FoxgloveBridge>,
 }
 
 impl Bridges {
@@ -53,13 +59,42 @@ impl Bridges {
         } else {
             None
         };
-        Ok(Self { ros2 })
+        let foxglove = match args.foxglove {
+            Some(address) => {
+                let server = puma_foxglove::FoxgloveBridge::start(
+                    session,
+                    keys,
+                    model.clone(),
+                    urdf(model)?,
+                    address,
+                )?;
+                eprintln!(
+                    "puma foxglove: serving ws://{}:{} (Foxglove WebSocket protocol, foxglove.sdk.v1)",
+                    address.ip(),
+                    server.port()
+                );
+                Some(server)
+            }
+            None => None,
+        };
+        Ok(Self { ros2, foxglove })
+    }
+
+    /// Whether any bridge is asked for.
+    pub fn asked(args: &BridgeArgs) -> bool {
+        args.ros2 || args.foxglove.is_some()
     }
 
     /// Stops the bridges, saying what they did.
     pub fn finish(self) -> anyhow::Result<()> {
         if let Some(bridge) = self.ros2 {
             eprintln!("puma ros2: {}", serde_json::to_string(&bridge.summary())?);
+        }
+        if let Some(server) = self.foxglove {
+            eprintln!(
+                "puma foxglove: {}",
+                serde_json::to_string(&server.shutdown())?
+            );
         }
         Ok(())
     }

@@ -298,8 +298,8 @@ enum NodeCommand {
         #[command(flatten)]
         camera: serve_cmd::CameraArgs,
     },
-    /// The bridges on a PC of their own: ROS 2 (`--ros2`), a Zenoh client of the arm's nodes
-    /// like any other.
+    /// The bridges on a PC of their own: ROS 2 (`--ros2`), Foxglove (`--foxglove`); each a
+    /// Zenoh client of the arm's nodes like any other.
     Bridge {
         #[command(flatten)]
         net: serve_cmd::NetArgs,

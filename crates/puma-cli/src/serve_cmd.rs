@@ -435,8 +435,8 @@ pub fn bridge_node(
     bridge_args: &crate::bridges::BridgeArgs,
 ) -> anyhow::Result<()> {
     let keys = Keys::new(&net.arm)?;
-    if !bridge_args.ros2 {
-        anyhow::bail!("puma node bridge: no bridge asked for (--ros2)");
+    if !crate::bridges::Bridges::asked(bridge_args) {
+        anyhow::bail!("puma node bridge: no bridge asked for (--ros2, --foxglove)");
     }
     let session = open_session(&net_options(net, false))?;
     let bridges = crate::bridges::Bridges::start(&session, &keys, model, bridge_args)?;

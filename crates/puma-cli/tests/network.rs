@@ -1340,3 +1340,61 @@ fn the_arm_is_a_ros2_node_an_independent_client_sees_and_commands() {
     assert_eq!(summary["publish_errors"], 0, "{summary}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `puma serve --foxglove` seen by an independent client of Foxglove's WebSocket protocol
+/// (Python `websockets`, rosbags' CDR, Google's protobuf runtime on the advertised schema,
+/// Pinocchio): the channels, the description on subscription, joint states, transforms,
+/// tracking figures and events against the arm's own state.
+#[test]
+fn foxglove_shows_the_arm_to_an_independent_websocket_client() {
+    let _h = harness();
+    python_has_zenoh();
+    let dir = std::env::temp_dir().join(format!("puma-foxglove-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let urdf = dir.join("puma560.urdf");
+    let export = common::run(
+        Command::new(env!("CARGO_BIN_EXE_puma"))
+            .args(["export", "urdf", "--out"])
+            .arg(&urdf),
+        Duration::from_secs(60),
+        "puma export urdf",
+    );
+    assert!(export.status.success(), "{}", export.stderr);
+    let address = format!("127.0.0.1:{}", free_port());
+    let (endpoint, serve) = serve("puma serve --foxglove", &["--foxglove", &address]);
+    let out = python(
+        &[
+            "crates/puma-cli/tests/peers/foxglove_peer.py",
+            "--ws",
+            &format!("ws://{address}"),
+            "--endpoint",
+            &endpoint,
+            "--urdf",
+            urdf.to_str().unwrap(),
+        ],
+        Duration::from_secs(300),
+        "the Foxglove peer (foxglove_peer.py; needs pip install -r clients/python/requirements.txt)",
+    );
+    let served = serve.terminate(Duration::from_secs(30));
+    assert!(
+        out.status.success(),
+        "Foxglove peer failed:\n{}\n{}\npuma serve:\n{}",
+        out.stdout,
+        out.stderr,
+        served.stderr
+    );
+    println!("{}", out.stdout.trim());
+    let figures: Value = serde_json::from_str(out.stdout.lines().last().unwrap()).unwrap();
+    assert_eq!(figures["channels"], 5, "{figures}");
+    let summary = served
+        .stderr
+        .lines()
+        .filter_map(|l| l.strip_prefix("puma foxglove: {"))
+        .next_back()
+        .map(|rest| serde_json::from_str::<Value>(&format!("{{{rest}")).unwrap())
+        .expect("the Foxglove server's summary line");
+    assert_eq!(summary["refused"], 0, "{summary}");
+    assert_eq!(summary["description_subscriptions"], 1, "{summary}");
+    assert!(summary["events"].as_u64().unwrap() >= 2, "{summary}");
+    std::fs::remove_dir_all(&dir).ok();
+}
