@@ -1270,6 +1270,20 @@ fn injected_camera_faults_freeze_and_blind_the_served_cameras() {
     assert!(seen[..first_repeat].iter().all(|d| stamp(d) < 2.0));
 }
 
+/// `puma export urdf` into `dir`: the file the bridges' peers compare what they receive with.
+fn exported_urdf(dir: &Path) -> PathBuf {
+    let urdf = dir.join("puma560.urdf");
+    let export = common::run(
+        Command::new(env!("CARGO_BIN_EXE_puma"))
+            .args(["export", "urdf", "--out"])
+            .arg(&urdf),
+        Duration::from_secs(60),
+        "puma export urdf",
+    );
+    assert!(export.status.success(), "{}", export.stderr);
+    urdf
+}
+
 /// `puma serve --ros2` seen and commanded by an independent ROS 2 client (eclipse-zenoh,
 /// rosbags' CDR and type hashes, Pinocchio's kinematics of the published URDF): liveliness
 /// tokens, the late-joining robot description, joint states and transforms against the arm's
@@ -1280,15 +1294,7 @@ fn the_arm_is_a_ros2_node_an_independent_client_sees_and_commands() {
     python_has_zenoh();
     let dir = std::env::temp_dir().join(format!("puma-ros2-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let urdf = dir.join("puma560.urdf");
-    let export = common::run(
-        Command::new(env!("CARGO_BIN_EXE_puma"))
-            .args(["export", "urdf", "--out"])
-            .arg(&urdf),
-        Duration::from_secs(60),
-        "puma export urdf",
-    );
-    assert!(export.status.success(), "{}", export.stderr);
+    let urdf = exported_urdf(&dir);
     let (endpoint, serve) = serve("puma serve --ros2", &["--ros2", "--ros2-domain", "7"]);
     let out = python(
         &[
@@ -1351,15 +1357,7 @@ fn foxglove_shows_the_arm_to_an_independent_websocket_client() {
     python_has_zenoh();
     let dir = std::env::temp_dir().join(format!("puma-foxglove-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let urdf = dir.join("puma560.urdf");
-    let export = common::run(
-        Command::new(env!("CARGO_BIN_EXE_puma"))
-            .args(["export", "urdf", "--out"])
-            .arg(&urdf),
-        Duration::from_secs(60),
-        "puma export urdf",
-    );
-    assert!(export.status.success(), "{}", export.stderr);
+    let urdf = exported_urdf(&dir);
     let address = format!("127.0.0.1:{}", free_port());
     let (endpoint, serve) = serve("puma serve --foxglove", &["--foxglove", &address]);
     let out = python(

@@ -23,7 +23,6 @@ import threading
 import time
 
 import numpy as np
-import pinocchio as pin
 import websockets
 import zenoh
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
@@ -32,6 +31,7 @@ from websockets.sync.client import connect
 
 sys.path.insert(0, "clients/python")
 from puma_client import PumaClient  # noqa: E402
+from ros_checks import Checker, FlangeReference, stamp_ns  # noqa: E402
 
 SUBPROTOCOL = "foxglove.sdk.v1"
 EXPECTED = {
@@ -44,14 +44,8 @@ EXPECTED = {
 MESSAGE_DATA = 0x01
 
 
-def fail(message):
-    print(f"foxglove peer: {message}", file=sys.stderr)
-    sys.exit(1)
-
-
-def check(condition, message):
-    if not condition:
-        fail(message)
+CHECKER = Checker("foxglove peer")
+fail, check = CHECKER.fail, CHECKER.check
 
 
 def decoders(channels):
@@ -181,7 +175,7 @@ def check_received(args, urdf, states, received, channels):
     matched = 0
     positions = {}
     for log_time, js in received["/joint_states"]:
-        stamp = js.header.stamp.sec * 1_000_000_000 + js.header.stamp.nanosec
+        stamp = stamp_ns(js.header)
         check(stamp == log_time, "a joint state's log time is not its stamp")
         positions[stamp] = np.array(js.position)
         state = states.get(stamp)
@@ -192,20 +186,12 @@ def check_received(args, urdf, states, received, channels):
                   f"{list(js.effort)} against {state['q_rad']} {state['tau_nm']}")
     check(matched >= 10, f"only {matched} joint states matched a state")
 
-    model = pin.buildModelFromXML(urdf)
-    data = model.createData()
-    flange = model.getFrameId("flange")
+    reference = FlangeReference(urdf)
     worst_tf = 0.0
     for log_time, msg in received["/tf"]:
-        pose = pin.SE3.Identity()
-        for t in msg.transforms:
-            r, v = t.transform.rotation, t.transform.translation
-            pose = pose * pin.SE3(pin.Quaternion(r.w, r.x, r.y, r.z).matrix(),
-                                  np.array([v.x, v.y, v.z]))
         q = positions.get(log_time)
         check(q is not None, "a /tf without its joint state")
-        pin.framesForwardKinematics(model, data, q)
-        worst_tf = max(worst_tf, float(np.max(np.abs(pose.homogeneous - data.oMf[flange].homogeneous))))
+        worst_tf = max(worst_tf, reference.chain_error(msg, q))
     check(worst_tf < 1e-9, f"/tf chain differs from Pinocchio's flange by {worst_tf}")
 
     tracked = 0

@@ -13,25 +13,18 @@ import json
 import sys
 
 import numpy as np
-import pinocchio as pin
 from mcap.reader import make_reader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+from ros_checks import Checker, FlangeReference, stamp_ns  # noqa: E402
 
 JAZZY = get_typestore(Stores.ROS2_JAZZY)
 
 
-def fail(message):
-    print(f"mcap ros2 peer: {message}", file=sys.stderr)
-    sys.exit(1)
+CHECKER = Checker("mcap ros2 peer")
+fail, check = CHECKER.fail, CHECKER.check
 
 
-def check(condition, message):
-    if not condition:
-        fail(message)
-
-
-def stamp_ns(header):
-    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
 
 
 def main():
@@ -81,22 +74,13 @@ def main():
         positions[log_time] = np.array(js.position)
     check(worst_q < 1e-5, f"joint states differ from the ticks' q by {worst_q}")
 
-    model = pin.buildModelFromXML(urdf)
-    data = model.createData()
-    flange = model.getFrameId("flange")
+    reference = FlangeReference(urdf)
     worst_tf = 0.0
     tfs = messages["/tf"]
     check(len(tfs) == len(joint_states), f"{len(tfs)} /tf for {len(joint_states)} joint states")
     for log_time, msg in tfs:
         check(all(stamp_ns(t.header) == log_time for t in msg.transforms), "a /tf stamp")
-        pose = pin.SE3.Identity()
-        for t in msg.transforms:
-            r, v = t.transform.rotation, t.transform.translation
-            pose = pose * pin.SE3(pin.Quaternion(r.w, r.x, r.y, r.z).matrix(),
-                                  np.array([v.x, v.y, v.z]))
-        pin.framesForwardKinematics(model, data, positions[log_time])
-        worst_tf = max(worst_tf, float(np.max(np.abs(pose.homogeneous
-                                                      - data.oMf[flange].homogeneous))))
+        worst_tf = max(worst_tf, reference.chain_error(msg, positions[log_time]))
     check(worst_tf < 1e-9, f"/tf chain differs from Pinocchio's flange by {worst_tf}")
     print(json.dumps({
         "ticks": len(ticks), "joint_states": len(joint_states), "tf": len(tfs),

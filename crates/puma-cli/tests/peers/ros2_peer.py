@@ -27,13 +27,13 @@ import threading
 import time
 
 import numpy as np
-import pinocchio as pin
 import zenoh
 import zenoh.ext as zext
 from rosbags.typesys import Stores, get_typestore
 
 sys.path.insert(0, "clients/python")
 from puma_client import PumaClient  # noqa: E402
+from ros_checks import Checker, FlangeReference, stamp_ns  # noqa: E402
 
 TOPICS = {
     "joint_states": "sensor_msgs/msg/JointState",
@@ -46,14 +46,8 @@ JAZZY = get_typestore(Stores.ROS2_JAZZY)
 KILTED = get_typestore(Stores.ROS2_KILTED)
 
 
-def fail(message):
-    print(f"ros2 peer: {message}", file=sys.stderr)
-    sys.exit(1)
-
-
-def check(condition, message):
-    if not condition:
-        fail(message)
+CHECKER = Checker("ros2 peer")
+fail, check = CHECKER.fail, CHECKER.check
 
 
 def dds(type_name):
@@ -155,8 +149,6 @@ def collect(session, domain, arm, seconds):
     return got
 
 
-def stamp_ns(header):
-    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
 
 
 def check_joint_states(got):
@@ -184,9 +176,7 @@ def check_joint_states(got):
 
 
 def check_tf(got, urdf, js_gid):
-    model = pin.buildModelFromXML(urdf)
-    data = model.createData()
-    flange = model.getFrameId("flange")
+    reference = FlangeReference(urdf)
     positions = {stamp_ns(m.header): np.array(m.position) for _, m in got["joint_states"]}
     parents = ["base_link"] + [f"link{i}" for i in range(1, 7)]
     children = [f"link{i}" for i in range(1, 7)] + ["flange"]
@@ -199,16 +189,7 @@ def check_tf(got, urdf, js_gid):
         q = positions.get(stamp_ns(msg.transforms[0].header))
         if q is None:
             continue
-        pose = pin.SE3.Identity()
-        for t in msg.transforms:
-            r, v = t.transform.rotation, t.transform.translation
-            quat = pin.Quaternion(r.w, r.x, r.y, r.z)
-            check(abs(quat.norm() - 1.0) < 1e-12, f"quaternion of norm {quat.norm()}")
-            pose = pose * pin.SE3(quat.matrix(), np.array([v.x, v.y, v.z]))
-        # Pinocchio's joint order is the URDF's; its q is the joint angles in that order.
-        pin.framesForwardKinematics(model, data, q)
-        reference = data.oMf[flange]
-        worst = max(worst, float(np.max(np.abs(pose.homogeneous - reference.homogeneous))))
+        worst = max(worst, reference.chain_error(msg, q))
         compared += 1
     check(compared >= 10, f"only {compared} /tf messages matched a joint state")
     check(worst < 1e-9, f"/tf chain differs from Pinocchio's flange by {worst}")
