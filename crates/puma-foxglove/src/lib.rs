@@ -198,8 +198,8 @@ impl FoxgloveBridge {
         let state = {
             let counters = counters.clone();
             let key = keys.state();
-            let mut buffer = Vec::with_capacity(1024);
-            let buffer = std::sync::Mutex::new(std::mem::take(&mut buffer));
+            // One encoding buffer, reused: the callbacks of one subscriber do not overlap.
+            let buffer = std::sync::Mutex::new(Vec::with_capacity(1024));
             session
                 .declare_subscriber(&key)
                 .callback(move |sample| {
