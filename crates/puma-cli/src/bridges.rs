@@ -40,6 +40,15 @@ impl Bridges {
         model: &Model,
         args: &BridgeArgs,
     ) -> anyhow::Result<Self> {
+        // `puma export urdf`'s, with the supervisor's limits: written once for both bridges.
+        let urdf = if Self::asked(args) {
+            puma_export::urdf::urdf(
+                model,
+                &puma_export::ExportLimits::supervisor(&puma_hw::IoConfig::puma560()),
+            )?
+        } else {
+            String::new()
+        };
         let ros2 = if args.ros2 {
             let options = puma_ros2::Ros2Options {
                 domain_id: puma_ros2::domain_id(args.ros2_domain)?,
@@ -47,7 +56,7 @@ impl Bridges {
                 ..puma_ros2::Ros2Options::default()
             };
             let bridge =
-                puma_ros2::Ros2Bridge::start(session, keys, model.clone(), urdf(model)?, &options)?;
+                puma_ros2::Ros2Bridge::start(session, keys, model.clone(), urdf.clone(), &options)?;
             eprintln!(
                 "puma ros2: node {}{} on domain {}: {}",
                 if options.namespace == "/" { "/" } else { "" },
@@ -65,7 +74,7 @@ impl Bridges {
                     session,
                     keys,
                     model.clone(),
-                    urdf(model)?,
+                    urdf,
                     address,
                 )?;
                 eprintln!(
@@ -98,10 +107,4 @@ impl Bridges {
         }
         Ok(())
     }
-}
-
-/// The URDF `puma export urdf` writes for `model`, with the supervisor's limits.
-fn urdf(model: &Model) -> anyhow::Result<String> {
-    let limits = puma_export::ExportLimits::supervisor(&puma_hw::IoConfig::puma560());
-    Ok(puma_export::urdf::urdf(model, &limits)?)
 }

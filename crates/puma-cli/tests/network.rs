@@ -1270,8 +1270,33 @@ fn injected_camera_faults_freeze_and_blind_the_served_cameras() {
     assert!(seen[..first_repeat].iter().all(|d| stamp(d) < 2.0));
 }
 
-/// `puma export urdf` into `dir`: the file the bridges' peers compare what they receive with.
-fn exported_urdf(dir: &Path) -> PathBuf {
+/// What a bridge's peer found, and what `puma serve` logged.
+struct PeerRun {
+    /// The peer's figures (its last stdout line).
+    figures: Value,
+    /// `puma serve`'s standard error, to its exit.
+    log: String,
+}
+
+impl PeerRun {
+    /// The last line of the log that is `prefix` followed by a JSON object (a bridge's summary
+    /// at exit).
+    fn summary(&self, prefix: &str) -> Value {
+        self.log
+            .lines()
+            .filter_map(|l| l.strip_prefix(prefix).filter(|rest| rest.starts_with('{')))
+            .next_back()
+            .map(|json| serde_json::from_str(json).unwrap())
+            .unwrap_or_else(|| panic!("no {prefix}{{...}} summary line in:\n{}", self.log))
+    }
+}
+
+/// `puma serve` with `serve_args`, then the Python `peer` (under `tests/peers/`) with
+/// `peer_args`, `--endpoint` and `--urdf` (`puma export urdf`'s file); `puma serve` is stopped
+/// when the peer is done, and the test fails with both outputs if the peer did.
+fn run_bridge_peer(name: &str, serve_args: &[&str], peer: &str, peer_args: &[&str]) -> PeerRun {
+    let dir = std::env::temp_dir().join(format!("puma-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
     let urdf = dir.join("puma560.urdf");
     let export = common::run(
         Command::new(env!("CARGO_BIN_EXE_puma"))
@@ -1281,7 +1306,35 @@ fn exported_urdf(dir: &Path) -> PathBuf {
         "puma export urdf",
     );
     assert!(export.status.success(), "{}", export.stderr);
-    urdf
+    let (endpoint, serve) = serve(&format!("puma serve ({name})"), serve_args);
+    let script = format!("crates/puma-cli/tests/peers/{peer}");
+    let mut args = vec![
+        script.as_str(),
+        "--endpoint",
+        &endpoint,
+        "--urdf",
+        urdf.to_str().unwrap(),
+    ];
+    args.extend_from_slice(peer_args);
+    let out = python(
+        &args,
+        Duration::from_secs(300),
+        &format!("{peer} (needs pip install -r clients/python/requirements.txt)"),
+    );
+    let served = serve.terminate(Duration::from_secs(30));
+    assert!(
+        out.status.success(),
+        "{peer} failed:\n{}\n{}\npuma serve:\n{}",
+        out.stdout,
+        out.stderr,
+        served.stderr
+    );
+    println!("{}", out.stdout.trim());
+    std::fs::remove_dir_all(&dir).ok();
+    PeerRun {
+        figures: serde_json::from_str(out.stdout.lines().last().unwrap()).unwrap(),
+        log: served.stderr,
+    }
 }
 
 /// `puma serve --ros2` seen and commanded by an independent ROS 2 client (eclipse-zenoh,
@@ -1292,39 +1345,19 @@ fn exported_urdf(dir: &Path) -> PathBuf {
 fn the_arm_is_a_ros2_node_an_independent_client_sees_and_commands() {
     let _h = harness();
     python_has_zenoh();
-    let dir = std::env::temp_dir().join(format!("puma-ros2-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let urdf = exported_urdf(&dir);
-    let (endpoint, serve) = serve("puma serve --ros2", &["--ros2", "--ros2-domain", "7"]);
-    let out = python(
-        &[
-            "crates/puma-cli/tests/peers/ros2_peer.py",
-            "--endpoint",
-            &endpoint,
-            "--domain",
-            "7",
-            "--urdf",
-            urdf.to_str().unwrap(),
-        ],
-        Duration::from_secs(300),
-        "the ROS 2 peer (ros2_peer.py; needs pip install -r clients/python/requirements.txt)",
+    let run = run_bridge_peer(
+        "ros2",
+        &["--ros2", "--ros2-domain", "7"],
+        "ros2_peer.py",
+        &["--domain", "7"],
     );
-    let served = serve.terminate(Duration::from_secs(30));
-    assert!(
-        out.status.success(),
-        "ROS 2 peer failed:\n{}\n{}\npuma serve:\n{}",
-        out.stdout,
-        out.stderr,
-        served.stderr
-    );
-    println!("{}", out.stdout.trim());
-    let figures: Value = serde_json::from_str(out.stdout.lines().last().unwrap()).unwrap();
+    let figures = &run.figures;
     assert_eq!(figures["tokens"], 5, "{figures}");
     assert!(
         figures["tf_max_error"].as_f64().unwrap() < 1e-9,
         "{figures}"
     );
-    let log = &served.stderr;
+    let log = &run.log;
     assert!(
         log.contains("trajectory refused: joint_names [\"joint1\", \"joint2\", \"joint3\", \"joint4\", \"joint5\"]"),
         "{log}"
@@ -1334,17 +1367,11 @@ fn the_arm_is_a_ros2_node_an_independent_client_sees_and_commands() {
         "{log}"
     );
     assert!(log.contains("puma ros2: trajectory followed"), "{log}");
-    let summary = log
-        .lines()
-        .filter_map(|l| l.strip_prefix("puma ros2: {\"joint_states\""))
-        .next_back()
-        .map(|rest| serde_json::from_str::<Value>(&format!("{{\"joint_states\"{rest}")).unwrap())
-        .expect("the bridge's summary line");
+    let summary = run.summary("puma ros2: ");
     assert_eq!(summary["trajectories"], 3, "{summary}");
     assert_eq!(summary["trajectories_refused"], 2, "{summary}");
     assert_eq!(summary["trajectories_followed"], 1, "{summary}");
     assert_eq!(summary["publish_errors"], 0, "{summary}");
-    std::fs::remove_dir_all(&dir).ok();
 }
 
 /// `puma serve --foxglove` seen by an independent client of Foxglove's WebSocket protocol
@@ -1355,44 +1382,18 @@ fn the_arm_is_a_ros2_node_an_independent_client_sees_and_commands() {
 fn foxglove_shows_the_arm_to_an_independent_websocket_client() {
     let _h = harness();
     python_has_zenoh();
-    let dir = std::env::temp_dir().join(format!("puma-foxglove-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let urdf = exported_urdf(&dir);
     let address = format!("127.0.0.1:{}", free_port());
-    let (endpoint, serve) = serve("puma serve --foxglove", &["--foxglove", &address]);
-    let out = python(
-        &[
-            "crates/puma-cli/tests/peers/foxglove_peer.py",
-            "--ws",
-            &format!("ws://{address}"),
-            "--endpoint",
-            &endpoint,
-            "--urdf",
-            urdf.to_str().unwrap(),
-        ],
-        Duration::from_secs(300),
-        "the Foxglove peer (foxglove_peer.py; needs pip install -r clients/python/requirements.txt)",
+    let ws = format!("ws://{address}");
+    let run = run_bridge_peer(
+        "foxglove",
+        &["--foxglove", &address],
+        "foxglove_peer.py",
+        &["--ws", &ws],
     );
-    let served = serve.terminate(Duration::from_secs(30));
-    assert!(
-        out.status.success(),
-        "Foxglove peer failed:\n{}\n{}\npuma serve:\n{}",
-        out.stdout,
-        out.stderr,
-        served.stderr
-    );
-    println!("{}", out.stdout.trim());
-    let figures: Value = serde_json::from_str(out.stdout.lines().last().unwrap()).unwrap();
+    let figures = &run.figures;
     assert_eq!(figures["channels"], 5, "{figures}");
-    let summary = served
-        .stderr
-        .lines()
-        .filter_map(|l| l.strip_prefix("puma foxglove: {"))
-        .next_back()
-        .map(|rest| serde_json::from_str::<Value>(&format!("{{{rest}")).unwrap())
-        .expect("the Foxglove server's summary line");
+    let summary = run.summary("puma foxglove: ");
     assert_eq!(summary["refused"], 0, "{summary}");
     assert_eq!(summary["description_subscriptions"], 1, "{summary}");
     assert!(summary["events"].as_u64().unwrap() >= 2, "{summary}");
-    std::fs::remove_dir_all(&dir).ok();
 }

@@ -11,6 +11,13 @@ use puma_rosmsg::{
 
 use crate::urdf::{joint_name, link_name, BASE_LINK, FLANGE_LINK};
 
+/// The joint states' topic (robot_state_publisher's input).
+pub const JOINT_STATES_TOPIC: &str = "/joint_states";
+/// The URDF's topic (robot_state_publisher's output).
+pub const ROBOT_DESCRIPTION_TOPIC: &str = "/robot_description";
+/// The transforms' topic (tf2's).
+pub const TF_TOPIC: &str = "/tf";
+
 /// The joint names of the exported URDF, in the joints' order.
 pub fn joint_names() -> [String; N_JOINTS] {
     std::array::from_fn(joint_name)

@@ -25,12 +25,14 @@ use std::sync::Arc;
 use foxglove::messages::{log::Level, Log, Timestamp};
 use foxglove::websocket::{ChannelView, Client, ServerListener};
 use foxglove::{Channel, ChannelBuilder, Context, PartialMetadata, RawChannel, Schema};
-use puma_export::ros::{joint_state, link_transforms};
+use puma_export::ros::{
+    joint_state, link_transforms, JOINT_STATES_TOPIC, ROBOT_DESCRIPTION_TOPIC, TF_TOPIC,
+};
 use puma_model::{Model, N_JOINTS};
 use puma_net::zenoh::{Session, Wait};
 use puma_net::Keys;
 use puma_rosmsg::{cdr, JointState, MessageType, RosMessage, RosString, TfMessage, Time};
-use puma_tasks::wire::ArmState;
+use puma_tasks::wire::{unix_now_ns, ArmState};
 use serde::Serialize;
 
 /// Where the server listens by default (Foxglove's own default port).
@@ -169,9 +171,9 @@ impl FoxgloveBridge {
     ) -> anyhow::Result<Self> {
         let context = Context::new();
         let counters = Arc::new(Counters::default());
-        let description = ros_channel(&context, "/robot_description", RosString::TYPE)?;
-        let joint_states = ros_channel(&context, "/joint_states", JointState::TYPE)?;
-        let tf = ros_channel(&context, "/tf", TfMessage::TYPE)?;
+        let description = ros_channel(&context, ROBOT_DESCRIPTION_TOPIC, RosString::TYPE)?;
+        let joint_states = ros_channel(&context, JOINT_STATES_TOPIC, JointState::TYPE)?;
+        let tf = ros_channel(&context, TF_TOPIC, TfMessage::TYPE)?;
         let tracking = ChannelBuilder::new(TRACKING_TOPIC)
             .context(&context)
             .message_encoding("json")
@@ -244,7 +246,7 @@ impl FoxgloveBridge {
                     match serde_json::from_slice::<serde_json::Value>(&sample.payload().to_bytes())
                     {
                         Ok(event) => {
-                            events.log(&event_log(&event, now_unix_ns()));
+                            events.log(&event_log(&event, unix_now_ns()));
                             counters.events.fetch_add(1, Ordering::Relaxed);
                         }
                         Err(e) => counters.refuse(|| format!("an event refused: {e}")),
@@ -311,11 +313,4 @@ pub fn event_log(event: &serde_json::Value, unix_ns: u128) -> Log {
         file: String::new(),
         line: 0,
     }
-}
-
-fn now_unix_ns() -> u128 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_nanos())
-        .unwrap_or(0)
 }

@@ -32,15 +32,10 @@ use puma_model::{Model, N_JOINTS};
 use puma_net::zenoh::{Session, Wait};
 use puma_net::Keys;
 use puma_rosmsg::{JointState, JointTrajectory, RosString, TfMessage, Time};
-use puma_tasks::wire::{ArmState, API_VERSION};
+use puma_tasks::wire::{unix_now_ns, ArmState, API_VERSION};
 use serde::Serialize;
 
-/// The joint states' topic.
-pub const JOINT_STATES_TOPIC: &str = "/joint_states";
-/// The URDF's topic.
-pub const ROBOT_DESCRIPTION_TOPIC: &str = "/robot_description";
-/// The transforms' topic.
-pub const TF_TOPIC: &str = "/tf";
+pub use puma_export::ros::{JOINT_STATES_TOPIC, ROBOT_DESCRIPTION_TOPIC, TF_TOPIC};
 /// The trajectories' topic by default (ros2_controllers' joint trajectory controller's).
 pub const DEFAULT_TRAJECTORY_TOPIC: &str = "/joint_trajectory_controller/joint_trajectory";
 /// The node's name by default.
@@ -185,7 +180,7 @@ impl Ros2Bridge {
         let counters = Arc::new(Counters::default());
         let description =
             node.publisher::<RosString>(ROBOT_DESCRIPTION_TOPIC, TopicQos::Latched)?;
-        description.publish(&RosString { data: urdf }, unix_ns() as i64)?;
+        description.publish(&RosString { data: urdf }, unix_now_ns() as i64)?;
         let joint_states =
             node.publisher::<JointState>(JOINT_STATES_TOPIC, TopicQos::Stream { depth: 10 })?;
         // tf2's TransformBroadcaster offers depth 100.
@@ -207,7 +202,7 @@ impl Ros2Bridge {
                 let q = *present.lock().unwrap_or_else(|e| e.into_inner());
                 match message.and_then(|m| {
                     let q = q.ok_or_else(|| "no arm state heard yet".to_string())?;
-                    trajectory::follow_path(&m, q, unix_ns()).map_err(|e| e.to_string())
+                    trajectory::follow_path(&m, q, unix_now_ns()).map_err(|e| e.to_string())
                 }) {
                     Ok(path) => send_follow(&session, &follow_key, path, counters.clone()),
                     Err(reason) => {
@@ -293,12 +288,7 @@ fn send_follow(
     path: puma_tasks::wire::PathSpec,
     counters: Arc<Counters>,
 ) {
-    let duration_s = match &path {
-        puma_tasks::wire::PathSpec::Hermite { t_s, .. } => t_s.last().copied().unwrap_or(0.0),
-        puma_tasks::wire::PathSpec::Polynomial { times_s, .. } => {
-            times_s.last().copied().unwrap_or(0.0)
-        }
-    };
+    let duration_s = path.duration_s();
     let request = serde_json::json!({
         "version": API_VERSION, "mode": "preempt", "path": path, "approach": true,
     });
@@ -361,11 +351,4 @@ fn send_follow(
         counters.trajectories_failed.fetch_add(1, Ordering::Relaxed);
         eprintln!("puma ros2: asking {follow_key} to follow a trajectory: {e}");
     }
-}
-
-fn unix_ns() -> u128 {
-    std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_nanos())
-        .unwrap_or(0)
 }

@@ -144,6 +144,14 @@ impl PathSpec {
         Ok(path)
     }
 
+    /// The path's duration as sent: its last knot or sample time (s; 0 for an empty one).
+    pub fn duration_s(&self) -> f64 {
+        match self {
+            PathSpec::Polynomial { times_s, .. } => times_s.last().copied().unwrap_or(0.0),
+            PathSpec::Hermite { t_s, .. } => t_s.last().copied().unwrap_or(0.0),
+        }
+    }
+
     /// The wire form of a planned path.
     pub fn from_planned(path: &PlannedPath) -> Self {
         match path {
@@ -529,6 +537,15 @@ pub struct CalibrationSummary {
     pub joints: Vec<Result<i64, String>>,
 }
 
+/// The wall clock, ns since the Unix epoch (0 on a clock set before it): what
+/// [`ArmState::published_unix_ns`] and the bridges' stamps hold.
+pub fn unix_now_ns() -> u128 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos())
+        .unwrap_or(0)
+}
+
 /// The control node's state, as published on `puma/<arm>/state`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ArmState {
@@ -686,10 +703,7 @@ impl ArmState {
             log_dropped: s.log_dropped,
             motion: s.motion,
             last_fault: s.last_fault,
-            published_unix_ns: std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .map(|d| d.as_nanos())
-                .unwrap_or(0),
+            published_unix_ns: unix_now_ns(),
             wrench: s.wrench.fitted.then_some(s.wrench),
             force_controlled: s.force_controlled,
             contact: s.contact,

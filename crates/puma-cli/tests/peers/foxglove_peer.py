@@ -24,14 +24,13 @@ import time
 
 import numpy as np
 import websockets
-import zenoh
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from websockets.sync.client import connect
 
 sys.path.insert(0, "clients/python")
 from puma_client import PumaClient  # noqa: E402
-from ros_checks import Checker, FlangeReference, stamp_ns  # noqa: E402
+from ros_checks import Checker, FlangeReference, open_client, stamp_ns  # noqa: E402
 
 SUBPROTOCOL = "foxglove.sdk.v1"
 EXPECTED = {
@@ -80,11 +79,7 @@ def main():
     with open(args.urdf, encoding="utf-8") as f:
         urdf = f.read()
 
-    conf = zenoh.Config()
-    conf.insert_json5("mode", '"client"')
-    conf.insert_json5("connect/endpoints", json.dumps([args.endpoint]))
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    session = zenoh.open(conf)
+    session = open_client(args.endpoint)
     states = {}
     lock = threading.Lock()
 

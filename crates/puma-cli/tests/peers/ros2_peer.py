@@ -27,13 +27,12 @@ import threading
 import time
 
 import numpy as np
-import zenoh
 import zenoh.ext as zext
 from rosbags.typesys import Stores, get_typestore
 
 sys.path.insert(0, "clients/python")
 from puma_client import PumaClient  # noqa: E402
-from ros_checks import Checker, FlangeReference, stamp_ns  # noqa: E402
+from ros_checks import Checker, FlangeReference, open_client, stamp_ns  # noqa: E402
 
 TOPICS = {
     "joint_states": "sensor_msgs/msg/JointState",
@@ -272,11 +271,7 @@ def main():
     args = parser.parse_args()
     with open(args.urdf, encoding="utf-8") as f:
         urdf = f.read()
-    conf = zenoh.Config()
-    conf.insert_json5("mode", '"client"')
-    conf.insert_json5("connect/endpoints", json.dumps([args.endpoint]))
-    conf.insert_json5("scouting/multicast/enabled", "false")
-    session = zenoh.open(conf)
+    session = open_client(args.endpoint)
     try:
         # The bridge may still be starting.
         deadline = time.time() + 30.0

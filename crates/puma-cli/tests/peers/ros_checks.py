@@ -1,10 +1,12 @@
-"""What the ROS 2, Foxglove and MCAP peers check alike: failing with a reason, stamps, and a
-`/tf` chain against Pinocchio's flange frame of the URDF."""
+"""What the ROS 2, Foxglove and MCAP peers check alike: failing with a reason, stamps, a `/tf`
+chain against Pinocchio's flange frame of the URDF; and their Zenoh session."""
 
+import json
 import sys
 
 import numpy as np
 import pinocchio as pin
+import zenoh
 
 
 class Checker:
@@ -47,3 +49,13 @@ class FlangeReference:
             pose = pose * pin.SE3(quat.matrix(), np.array([v.x, v.y, v.z]))
         pin.framesForwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
         return float(np.max(np.abs(pose.homogeneous - self.data.oMf[self.flange].homogeneous)))
+
+
+def open_client(endpoint):
+    """A Zenoh client session to `endpoint` (scouting off), as `puma_client.PumaClient` opens
+    one."""
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"client"')
+    conf.insert_json5("connect/endpoints", json.dumps([endpoint]))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    return zenoh.open(conf)

@@ -6,7 +6,9 @@
 //! Their stamps are the arm's clock, the same as the MCAP log times, so a player's transforms
 //! line up with the timeline.
 
-use puma_export::ros::{joint_state, link_transforms};
+use puma_export::ros::{
+    joint_state, link_transforms, JOINT_STATES_TOPIC, ROBOT_DESCRIPTION_TOPIC, TF_TOPIC,
+};
 use puma_model::Model;
 use puma_rosmsg::{cdr, JointState, RosMessage, RosString, TfMessage, Time};
 
@@ -15,13 +17,6 @@ use super::record::TickRecord;
 /// How often `/joint_states` and `/tf` are written (Hz of the arm's clock): what a viewer needs
 /// to show the motion smoothly, a tenth of the tick log's volume at 1 kHz.
 pub const ROS_TOPICS_RATE_HZ: f64 = 100.0;
-
-/// The topics' names.
-pub const JOINT_STATES_TOPIC: &str = "/joint_states";
-/// The URDF's topic.
-pub const ROBOT_DESCRIPTION_TOPIC: &str = "/robot_description";
-/// The transforms' topic.
-pub const TF_TOPIC: &str = "/tf";
 
 /// What the log needs to write the topics: the model (for the transforms) and its URDF.
 #[derive(Debug, Clone)]
