@@ -54,7 +54,8 @@ pub struct VisionEvaluation {
     pub frames_dropped: u64,
     /// Mean time from a frame's exposure to its use (s, arm clock).
     pub detection_latency_s: Option<f64>,
-    /// The oldest data a streamed command was computed from (s since its exposure).
+    /// The oldest data a streamed command was computed from (s since its exposure), counting
+    /// the twist re-sent between frames.
     pub max_data_age_s: f64,
     /// When the target was declared lost (s from the start).
     pub lost_at_s: Option<f64>,

@@ -31,6 +31,10 @@ const FRAME_WAIT: Duration = Duration::from_secs(2);
 const FRAMES_PER_STATION: usize = 8;
 /// Longest wait for the arm to come to rest after a servo ends (wall clock).
 const STOP_WAIT: Duration = Duration::from_secs(5);
+/// How often the servo re-sends its twist between frames: a quarter of the loop's default
+/// stream dead-man (`ServoConfig::deadman_s`, 0.1 s), so that a late frame never ends the
+/// stream while the commander is alive.
+const STREAM_REFRESH: Duration = Duration::from_millis(25);
 
 /// The mean of nearby poses: the mean translation and the normalised mean of the quaternions
 /// (each turned to the first's hemisphere), which is the rotation mean to second order for
@@ -335,6 +339,8 @@ impl Worker {
         let mut latency = (0.0, 0u64);
         let mut max_data_age_s: f64 = 0.0;
         let mut streamed = false;
+        // The last twist streamed, when it was sent, and the stamp of the frame it came from.
+        let mut last_twist: Option<([f64; 6], Instant, f64)> = None;
         let mut seen_streaming = false;
         let mut under_since_s: Option<f64> = None;
         let mut lags = Vec::new();
@@ -408,12 +414,24 @@ impl Worker {
                     if let Decision::Stream(twist) = step.decision {
                         max_data_age_s = max_data_age_s.max(s.t_s - m.stamp_s);
                         self.link.stream(twist.to_array())?;
+                        last_twist = Some((twist.to_array(), Instant::now(), m.stamp_s));
                         streamed = true;
                     }
                     step.decision
                 }
                 None => controller.check_age(s.t_s),
             };
+            // Between frames the arm runs the last twist, the data it came from still within
+            // its age limit (`Keep`). The stream's dead-man watches this commander, not the
+            // camera: re-sent, the twist keeps it alive while frames are merely late, and the
+            // age limit alone decides when the camera's data is too old to act on.
+            if let (Decision::Keep, Some((twist, sent, stamp_s))) = (&decision, &mut last_twist) {
+                if sent.elapsed() >= STREAM_REFRESH {
+                    max_data_age_s = max_data_age_s.max(s.t_s - *stamp_s);
+                    self.link.stream(*twist)?;
+                    *sent = Instant::now();
+                }
+            }
             match decision {
                 Decision::Converged => break 'servo "converged",
                 Decision::Lost { age_s } => {

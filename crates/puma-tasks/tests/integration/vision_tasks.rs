@@ -9,7 +9,7 @@
 //! is estimated from them through the nominal intrinsics, as the node does from the detector's
 //! corners. The real renderer and detector run in the network test of `puma serve`.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::Duration;
@@ -38,6 +38,8 @@ struct Switches {
     blind: Arc<AtomicBool>,
     /// Nothing comes (the camera node gone).
     silent: Arc<AtomicBool>,
+    /// Only every n-th frame comes (a slow camera); 0 and 1 mean every frame.
+    stride: Arc<AtomicU64>,
 }
 
 /// The stand-in camera node.
@@ -132,7 +134,8 @@ impl Camera {
                         let scene = sc.lock().unwrap().clone();
                         let blind = sw.blind.load(Ordering::Relaxed);
                         let m = frame_message(&sim, &scene, &q, frame, stamp_s, blind, &mut noise);
-                        if !sw.silent.load(Ordering::Relaxed) {
+                        let stride = sw.stride.load(Ordering::Relaxed).max(1);
+                        if !sw.silent.load(Ordering::Relaxed) && frame % stride == 0 {
                             feed.put("hand", m);
                         }
                     }
@@ -277,6 +280,19 @@ fn hand_eye_then_ibvs_pbvs_and_tracking_then_a_lost_target_stops_the_arm() {
         assert!(v.path_length_m > 0.05, "{v:?}");
         assert_eq!(o.final_state.as_deref(), Some("holding"));
     }
+
+    // A camera slower than the stream's dead-man (every 5th frame: 167 ms apart, the loop's
+    // dead-man is 100 ms), its data within the task's age limit (0.3 s): the servo re-sends
+    // its twist between frames, so the arm keeps streaming and the servo converges.
+    move_joints(&ex, &start);
+    camera.switches.stride.store(5, Ordering::Relaxed);
+    let o = run(&ex, "visual-servo", r#"{"max_data_age_s": 0.3}"#);
+    camera.switches.stride.store(1, Ordering::Relaxed);
+    assert!(o.ok, "{o:?}");
+    let v = o.vision.unwrap();
+    eprintln!("slow camera: {v:?}");
+    assert_eq!(v.ended, "converged", "{v:?}");
+    assert!(v.max_data_age_s > 0.1 && v.max_data_age_s <= 0.3, "{v:?}");
 
     // Tracking the tag moving at 20 mm/s along y for 5 s.
     {
