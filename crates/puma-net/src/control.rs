@@ -6,7 +6,7 @@ use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 use puma_control::{AnyController, ControllerSet};
-use puma_servo::{ServoRunSummary, Status};
+use puma_servo::{ServoRunSummary, Status, StreamVelocity};
 use puma_tasks::wire::{
     check_version, ArmState, ControlEnvelope, WrenchMessage, API_VERSION, MAX_MESSAGE_BYTES,
 };
@@ -21,17 +21,44 @@ pub const MAX_TELEOP_LINEAR_M_S: f64 = 0.5;
 /// Fastest tool rotation a teleoperation command may ask for (rad/s).
 pub const MAX_TELEOP_ANGULAR_RAD_S: f64 = 1.5;
 
-/// One message on `puma/<arm>/teleop`.
+/// Fastest joint speed a joint-jog command may ask for (rad/s); the loop caps each joint
+/// further at its stream fraction of the joint's limit.
+pub const MAX_TELEOP_JOINT_RAD_S: f64 = 3.0;
+
+/// One message on `puma/<arm>/teleop`: the tool point's `twist`, or the joints' velocities
+/// `joint_rad_s` (jogging joint by joint), exactly one of the two.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TeleopCommand {
     /// [`API_VERSION`].
     pub version: Option<u32>,
     /// Tool-point velocity in base axes: vx, vy, vz (m/s), wx, wy, wz (rad/s).
-    pub twist: [f64; 6],
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub twist: Option<[f64; 6]>,
+    /// Joint velocities (rad/s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub joint_rad_s: Option<[f64; 6]>,
 }
 
 impl TeleopCommand {
+    /// A tool-point twist command.
+    pub fn twist(twist: [f64; 6]) -> Self {
+        Self {
+            version: Some(API_VERSION),
+            twist: Some(twist),
+            joint_rad_s: None,
+        }
+    }
+
+    /// A joint-jog command.
+    pub fn joints(joint_rad_s: [f64; 6]) -> Self {
+        Self {
+            version: Some(API_VERSION),
+            twist: None,
+            joint_rad_s: Some(joint_rad_s),
+        }
+    }
+
     /// Parses and checks a teleoperation message.
     pub fn parse(payload: &[u8]) -> Result<Self, TaskError> {
         if payload.len() > 4096 {
@@ -43,20 +70,47 @@ impl TeleopCommand {
         let c: TeleopCommand = serde_json::from_slice(payload)
             .map_err(|e| TaskError::invalid("payload", e.to_string()))?;
         check_version(c.version)?;
-        for (i, v) in c.twist.iter().enumerate() {
-            let max = if i < 3 {
-                MAX_TELEOP_LINEAR_M_S
-            } else {
-                MAX_TELEOP_ANGULAR_RAD_S
-            };
-            if !v.is_finite() || v.abs() > max {
-                return Err(TaskError::invalid(
-                    &format!("twist[{i}]"),
-                    format!("{v} outside [-{max}, {max}]"),
-                ));
+        c.velocity().map(|_| c)
+    }
+
+    /// The checked velocity the loop streams: each value finite and within its limit.
+    pub fn velocity(&self) -> Result<StreamVelocity, TaskError> {
+        let check = |field: &str, values: &[f64; 6], max: &dyn Fn(usize) -> f64| {
+            for (i, v) in values.iter().enumerate() {
+                let max = max(i);
+                if !v.is_finite() || v.abs() > max {
+                    return Err(TaskError::invalid(
+                        &format!("{field}[{i}]"),
+                        format!("{v} outside [-{max}, {max}]"),
+                    ));
+                }
             }
+            Ok(())
+        };
+        match (&self.twist, &self.joint_rad_s) {
+            (Some(twist), None) => {
+                check("twist", twist, &|i| {
+                    if i < 3 {
+                        MAX_TELEOP_LINEAR_M_S
+                    } else {
+                        MAX_TELEOP_ANGULAR_RAD_S
+                    }
+                })?;
+                Ok(StreamVelocity::Twist(*twist))
+            }
+            (None, Some(qd)) => {
+                check("joint_rad_s", qd, &|_| MAX_TELEOP_JOINT_RAD_S)?;
+                Ok(StreamVelocity::Joint(*qd))
+            }
+            (Some(_), Some(_)) => Err(TaskError::invalid(
+                "payload",
+                "both twist and joint_rad_s: a teleop command has one of them",
+            )),
+            (None, None) => Err(TaskError::invalid(
+                "payload",
+                "neither twist nor joint_rad_s: a teleop command has one of them",
+            )),
         }
-        Ok(c)
     }
 }
 
@@ -268,7 +322,9 @@ impl<C: ControllerSet + From<AnyController>> ControlNode<C> {
                 .declare_subscriber(keys.teleop())
                 .callback(move |sample| {
                     let payload = sample.payload().to_bytes();
-                    let result = TeleopCommand::parse(&payload).and_then(|c| arm.stream(c.twist));
+                    let result = TeleopCommand::parse(&payload)
+                        .and_then(|c| c.velocity())
+                        .and_then(|v| arm.stream_velocity(v));
                     if let Err(e) = result {
                         let event = serde_json::json!({
                             "version": API_VERSION, "event": "teleop-refused", "error": e,
@@ -322,6 +378,46 @@ mod tests {
     use puma_hw::IoConfig;
     use puma_servo::{ServoConfig, ServoLoop};
     use puma_sim::{SimOptions, SimulatedArm};
+
+    #[test]
+    fn a_teleop_command_is_a_twist_or_joint_velocities_each_checked() {
+        let twist = TeleopCommand::parse(br#"{"version": 1, "twist": [0.1, 0, 0, 0, 0, 0.2]}"#);
+        assert_eq!(
+            twist.unwrap().velocity().unwrap(),
+            StreamVelocity::Twist([0.1, 0.0, 0.0, 0.0, 0.0, 0.2])
+        );
+        let joints =
+            TeleopCommand::parse(br#"{"version": 1, "joint_rad_s": [0, -0.5, 0, 0, 0, 0]}"#);
+        assert_eq!(
+            joints.unwrap().velocity().unwrap(),
+            StreamVelocity::Joint([0.0, -0.5, 0.0, 0.0, 0.0, 0.0])
+        );
+        let refused = |body: &str| {
+            TeleopCommand::parse(body.as_bytes())
+                .unwrap_err()
+                .to_string()
+        };
+        let e = refused(r#"{"version": 1, "joint_rad_s": [0, 0, 3.5, 0, 0, 0]}"#);
+        assert!(
+            e.contains("joint_rad_s[2]") && e.contains("3.5 outside [-3, 3]"),
+            "{e}"
+        );
+        let e = refused(r#"{"version": 1, "twist": [0.6, 0, 0, 0, 0, 0]}"#);
+        assert!(
+            e.contains("twist[0]") && e.contains("0.6 outside [-0.5, 0.5]"),
+            "{e}"
+        );
+        let e = refused(r#"{"version": 1}"#);
+        assert!(e.contains("neither twist nor joint_rad_s"), "{e}");
+        let e = refused(r#"{"version": 1, "twist": [0,0,0,0,0,0], "joint_rad_s": [0,0,0,0,0,0]}"#);
+        assert!(e.contains("both twist and joint_rad_s"), "{e}");
+        // The wire form of the constructors round-trips.
+        let text = serde_json::to_string(&TeleopCommand::joints([0.0, 0.1, 0.0, 0.0, 0.0, 0.0]));
+        assert_eq!(
+            text.unwrap(),
+            r#"{"version":1,"joint_rad_s":[0.0,0.1,0.0,0.0,0.0,0.0]}"#
+        );
+    }
 
     /// A fault's record is published once, when the loop has followed the arm to rest.
     #[test]

@@ -29,7 +29,10 @@ mod session;
 mod task;
 
 pub use cameras::CameraSubscriber;
-pub use control::{ControlNode, TeleopCommand, MAX_TELEOP_ANGULAR_RAD_S, MAX_TELEOP_LINEAR_M_S};
+pub use control::{
+    ControlNode, TeleopCommand, MAX_TELEOP_ANGULAR_RAD_S, MAX_TELEOP_JOINT_RAD_S,
+    MAX_TELEOP_LINEAR_M_S,
+};
 pub use keys::Keys;
 /// The camera nodes' messages (defined beside the camera model, read here and by the tasks).
 pub use puma_vision::messages::{

@@ -171,11 +171,8 @@ impl ArmLink for RemoteArm {
     fn stream(&mut self, twist: [f64; 6]) -> Result<(), TaskError> {
         // The control node checks it as every teleoperation message (finite, within the
         // teleoperation limits) and starts the stream when the arm holds.
-        let body = serde_json::to_string(&crate::control::TeleopCommand {
-            version: Some(API_VERSION),
-            twist,
-        })
-        .map_err(|e| TaskError::invalid("twist", e.to_string()))?;
+        let body = serde_json::to_string(&crate::control::TeleopCommand::twist(twist))
+            .map_err(|e| TaskError::invalid("twist", e.to_string()))?;
         self.teleop
             .put(body)
             .wait()

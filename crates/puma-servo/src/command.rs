@@ -65,16 +65,31 @@ pub enum Command<C = AnyController> {
     },
 }
 
+/// What a teleoperation command asks for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StreamVelocity {
+    /// The tool point's twist: linear velocity (m/s) then angular velocity (rad/s), in the
+    /// reference set's base axes (the loop maps them into its model's frames).
+    Twist([f64; 6]),
+    /// Each joint's velocity (rad/s): jogging joint by joint.
+    Joint([f64; 6]),
+}
+
+impl Default for StreamVelocity {
+    fn default() -> Self {
+        Self::Twist([0.0; 6])
+    }
+}
+
 /// One teleoperation command as the loop reads it: the desired twist of the tool point in base
-/// axes. A new `sequence` number marks it fresh; the loop stops when it stays the same for
-/// longer than the dead-man time.
+/// axes, or the joints' velocities. A new `sequence` number marks it fresh; the loop stops when
+/// it stays the same for longer than the dead-man time.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct StreamTarget {
     /// Increases with every command written.
     pub sequence: u64,
-    /// Linear velocity (m/s) then angular velocity (rad/s), in the reference set's base axes
-    /// (the loop maps them into its model's frames).
-    pub twist: [f64; 6],
+    /// The velocity asked for.
+    pub velocity: StreamVelocity,
 }
 
 /// The heartbeat of the node commanding trajectories: cheap to clone and to beat from any
@@ -137,10 +152,16 @@ impl<C> ServoHandle<C> {
     /// Writes a fresh teleoperation command (twist of the tool point in base axes: m/s, then
     /// rad/s). Values must be finite; the caller validates them.
     pub fn stream(&mut self, twist: [f64; 6]) {
+        self.stream_velocity(StreamVelocity::Twist(twist));
+    }
+
+    /// Writes a fresh teleoperation command of either kind. Values must be finite; the caller
+    /// validates them (the loop caps the speeds it asks for at the stream's limits).
+    pub fn stream_velocity(&mut self, velocity: StreamVelocity) {
         self.stream_sequence += 1;
         self.stream.write(StreamTarget {
             sequence: self.stream_sequence,
-            twist,
+            velocity,
         });
     }
 

@@ -92,7 +92,7 @@ pub mod supervisor;
 pub mod wrench;
 
 pub use aftermath::FaultRecord;
-pub use command::{Command, Heartbeat, ServoHandle, StreamTarget};
+pub use command::{Command, Heartbeat, ServoHandle, StreamTarget, StreamVelocity};
 pub use config::ServoConfig;
 pub use contact::{
     ContactGuard, ContactPhaseKind, ContactStats, CONTACT_FILTER_S, CONTACT_THRESHOLD_N,

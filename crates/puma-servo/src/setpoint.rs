@@ -7,7 +7,7 @@ use puma_hw::N_JOINTS;
 use puma_model::{DampingOptions, JointVector, Model, TwistFrame};
 use puma_traj::{Setpoint, Trajectory};
 
-use crate::command::StreamTarget;
+use crate::command::{StreamTarget, StreamVelocity};
 use crate::config::ServoConfig;
 use crate::safety::{FaultReason, SafetyLimits};
 use crate::state::StopCause;
@@ -198,9 +198,10 @@ impl SetpointGenerator {
     }
 
     /// Teleoperation: the stream's twist through the singularity-robust inverse Jacobian at the
-    /// setpoint, scaled (keeping its direction) to the stream's speed limits, slowed near the
-    /// soft joint limits so that braking at the stream's acceleration stops short of them, and
-    /// reached under the stream's acceleration limits. A stale stream is a controlled stop.
+    /// setpoint (or the joint velocities it asks for), scaled (keeping its direction) to the
+    /// stream's speed limits, slowed near the soft joint limits so that braking at the
+    /// stream's acceleration stops short of them, and reached under the stream's acceleration
+    /// limits. A stale stream is a controlled stop.
     pub fn advance_stream(
         &mut self,
         target: StreamTarget,
@@ -220,27 +221,35 @@ impl SetpointGenerator {
                 timeout_s: config.deadman_s,
             });
         }
-        // The stream's twist is in the reference set's base axes, one physical direction
-        // whatever parameter set the model is (the identity for the reference set).
-        let twist = model.twist_from_reference(&nalgebra::Vector6::from(target.twist));
-        let solution = model.joint_velocities(
-            &self.setpoint.q,
-            &twist,
-            TwistFrame::Base,
-            DampingOptions::default(),
-        );
+        let qd_asked = match target.velocity {
+            StreamVelocity::Twist(twist) => {
+                // The stream's twist is in the reference set's base axes, one physical
+                // direction whatever parameter set the model is (the identity for the
+                // reference set).
+                let twist = model.twist_from_reference(&nalgebra::Vector6::from(twist));
+                model
+                    .joint_velocities(
+                        &self.setpoint.q,
+                        &twist,
+                        TwistFrame::Base,
+                        DampingOptions::default(),
+                    )
+                    .qd
+            }
+            StreamVelocity::Joint(qd) => JointVector::from(qd),
+        };
         let l = limits;
         let mut speed_scale: f64 = 1.0;
         let mut accel = [0.0; N_JOINTS];
         for i in 0..N_JOINTS {
             let vmax = l.max_velocity_rad_s[i] * config.stream_speed_fraction;
-            let v = solution.qd[i].abs();
+            let v = qd_asked[i].abs();
             if v > vmax {
                 speed_scale = speed_scale.min(vmax / v);
             }
             accel[i] = l.max_acceleration_rad_s2[i] * config.stream_acceleration_fraction;
         }
-        let qd_goal = solution.qd * speed_scale;
+        let qd_goal = qd_asked * speed_scale;
         let change = qd_goal - self.setpoint.qd;
         let mut accel_scale: f64 = 1.0;
         for i in 0..N_JOINTS {

@@ -74,7 +74,13 @@ impl<C: ControllerSet + From<AnyController>> LocalArm<C> {
     /// Writes a teleoperation command and starts streaming if the arm is holding. The twist
     /// must be finite (the caller validates).
     pub fn stream(&self, twist: [f64; 6]) -> Result<(), TaskError> {
-        lock(&self.handle).stream(twist);
+        self.stream_velocity(puma_servo::StreamVelocity::Twist(twist))
+    }
+
+    /// Writes a teleoperation command of either kind (a twist, or joint velocities) and starts
+    /// streaming if the arm is holding. Values must be finite (the caller validates).
+    pub fn stream_velocity(&self, velocity: puma_servo::StreamVelocity) -> Result<(), TaskError> {
+        lock(&self.handle).stream_velocity(velocity);
         let s = self.status();
         if s.state == puma_servo::ServoState::Streaming {
             return Ok(());

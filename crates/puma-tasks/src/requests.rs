@@ -17,7 +17,7 @@ use crate::wire::{
 };
 
 /// The task names, as in `puma/<arm>/task/<name>`.
-pub const TASK_NAMES: [&str; 18] = [
+pub const TASK_NAMES: [&str; 19] = [
     "calibrate",
     "home",
     "move",
@@ -25,6 +25,7 @@ pub const TASK_NAMES: [&str; 18] = [
     "follow",
     "hold",
     "stop",
+    "reset",
     "controller",
     "cancel",
     "tare",
@@ -100,6 +101,9 @@ pub enum Task {
     Hold,
     /// Cancel everything queued and stop any motion now.
     Stop,
+    /// Clear a fault once the arm has stopped (the loop refuses with its reason otherwise:
+    /// still stopping, the emergency stop pressed, nothing to reset).
+    Reset,
     /// Switch controller.
     Controller(ControllerSpec),
     /// Zero the wrist sensor's bias with the arm held at rest.
@@ -151,6 +155,7 @@ impl Task {
             Task::Follow { .. } => "follow",
             Task::Hold => "hold",
             Task::Stop => "stop",
+            Task::Reset => "reset",
             Task::Controller(_) => "controller",
             Task::Cancel { .. } => "cancel",
             Task::Tare { .. } => "tare",
@@ -480,6 +485,7 @@ pub fn parse_task(name: &str, payload: &[u8]) -> Result<TaskRequest, TaskError> 
     let task = match name {
         "calibrate" => body::<Empty>(rest).map(|_| Task::Calibrate)?,
         "hold" => body::<Empty>(rest).map(|_| Task::Hold)?,
+        "reset" => body::<Empty>(rest).map(|_| Task::Reset)?,
         "tare" => {
             let b: TareBody = body(rest)?;
             let samples = b.samples.unwrap_or(200);

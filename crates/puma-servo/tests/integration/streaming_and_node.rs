@@ -9,7 +9,8 @@ use common::*;
 use puma_hw::N_JOINTS;
 use puma_model::{JointVector, Model};
 use puma_servo::{
-    Command, LogFiles, Rejection, ServoConfig, ServoState, ServoThread, StopCause, ThreadOptions,
+    Command, LogFiles, Rejection, ServoConfig, ServoState, ServoThread, StopCause, StreamVelocity,
+    ThreadOptions,
 };
 use puma_traj::JointMove;
 
@@ -71,6 +72,56 @@ fn a_stream_moves_the_tool_as_commanded_and_the_dead_man_stops_it() {
     assert_eq!(st.motion.stop_cause.unwrap(), "deadman-timeout");
     assert!(!st.motion.active);
     assert!(st.motion.ticks > 1000);
+}
+
+#[test]
+fn a_joint_jog_moves_that_joint_alone_capped_at_the_stream_speed_and_parks_short_of_its_limit() {
+    let config = ServoConfig::default();
+    let mut s = calibrated(13, &[], config.clone());
+    let mut h = s.take_handle().unwrap();
+    s.run_for(0.2);
+    let start = s.status().q_des;
+    let upper = s.limits().upper_rad;
+    let vmax = s.limits().max_velocity_rad_s[1] * config.stream_speed_fraction;
+    // Joint 2 asked for 10 rad/s (far over its limit): it runs at the stream's cap, the other
+    // joints' setpoints stay where they were.
+    let asked = [0.0, 10.0, 0.0, 0.0, 0.0, 0.0];
+    h.stream_velocity(StreamVelocity::Joint(asked));
+    h.send(Command::StartStream).ok().unwrap();
+    let mut peak: f64 = 0.0;
+    let mut parked = false;
+    let mut previous = start[1];
+    for _ in 0..2000 {
+        h.stream_velocity(StreamVelocity::Joint(asked));
+        s.run_for(0.01);
+        let st = s.status();
+        // The setpoint's speed over the last 10 ms.
+        peak = peak.max((st.q_des[1] - previous).abs() / 0.01);
+        previous = st.q_des[1];
+        assert_eq!(st.state, ServoState::Streaming, "{:?}", st.state);
+        for i in [0, 2, 3, 4, 5] {
+            assert_eq!(st.q_des[i], start[i], "joint {} moved", i + 1);
+        }
+        assert!(st.q_des[1] <= upper[1] - config.stream_limit_margin_rad + 1e-9);
+        if (upper[1] - config.stream_limit_margin_rad - st.q_des[1]).abs() < 1e-3 {
+            parked = true;
+            break;
+        }
+    }
+    assert!(parked, "joint 2 never reached its limit less the margin");
+    // The setpoint's speed reached the cap and never exceeded it.
+    assert!(
+        peak > 0.99 * vmax && peak < vmax * (1.0 + 1e-6),
+        "peak {peak}, cap {vmax}"
+    );
+    // Released: the dead-man ends it, holding.
+    assert!(s.run_until(2.0, |s| s.status().state == ServoState::Holding));
+    assert_eq!(
+        s.status().stop_cause,
+        Some(StopCause::DeadmanTimeout {
+            timeout_s: config.deadman_s
+        })
+    );
 }
 
 #[test]

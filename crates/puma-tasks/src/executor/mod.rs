@@ -450,6 +450,7 @@ impl Worker {
                 .link
                 .request(&ControlRequest::Hold)
                 .map(|_| TaskOutcome::new(id, name)),
+            Task::Reset => self.reset(id, name),
             Task::Tare { samples } => self.settle().and_then(|_| {
                 self.link
                     .request(&ControlRequest::Tare { samples: *samples })
@@ -507,6 +508,26 @@ impl Worker {
         let mut outcome = result.unwrap_or_else(|e| TaskOutcome::failed(id, name, e));
         outcome.final_state = self.link.state().ok().map(|s| s.state);
         outcome
+    }
+
+    /// Clears a fault; a fault that is still there (an amplifier still tripped, arm power
+    /// still off) trips the loop again at once, and the task says so instead of success.
+    fn reset(&mut self, id: u64, name: &'static str) -> Result<TaskOutcome, TaskError> {
+        /// How long the arm must stay out of a fault after the reset.
+        const WATCH: Duration = Duration::from_millis(200);
+        self.link.request(&ControlRequest::Reset)?;
+        let started = Instant::now();
+        while started.elapsed() < WATCH {
+            std::thread::sleep(POLL);
+            let s = self.link.state()?;
+            if matches!(s.state.as_str(), "fault" | "emergency-stop") {
+                return Err(TaskError::fault(format!(
+                    "reset, but the arm faulted again at once: {}",
+                    s.fault_detail.unwrap_or(s.state)
+                )));
+            }
+        }
+        Ok(TaskOutcome::new(id, name))
     }
 
     /// Waits until every joint has been slower than the loop's rest speed for 0.1 s (at most

@@ -255,7 +255,10 @@ fn contact_tasks_refuse_what_they_cannot_do() {
         "guarded-move",
         r#"{"version":1,"max_distance_m":0.01}"#,
     );
-    assert!(!g.ok && g.error.unwrap().message.contains("tare"));
+    assert!(
+        !g.ok && g.error.as_ref().unwrap().message.contains("tare"),
+        "{g:?}"
+    );
     assert!(run(&ex, "tare", r#"{"version":1}"#).ok);
     // In the air: nothing to press, nothing to slide with.
     let p = run(&ex, "press", r#"{"version":1}"#);

@@ -376,6 +376,54 @@ fn a_fault_while_a_task_waits_for_its_motion_ends_the_task_at_once_with_the_faul
         replied_t_s < FAULT_T_S + 2.0,
         "answered at {replied_t_s} s of arm time, the fault was at {FAULT_T_S} s"
     );
+    // `reset` through the task API: the amplifier is still tripped, so the loop faults again
+    // at once, and the task says so.
+    let reset = run(&ex, "reset", r#"{"version":1}"#);
+    assert!(!reset.ok, "{reset:?}");
+    let error = reset.error.unwrap();
+    assert_eq!(error.code, "fault", "{error:?}");
+    assert!(
+        error.message.contains("faulted again") && error.message.contains("amplifier"),
+        "{error:?}"
+    );
+}
+
+#[test]
+fn reset_after_an_encoder_glitch_needs_a_calibration_and_is_refused_with_nothing_to_reset() {
+    // One encoder jump on joint 3 (a glitch, not a lasting failure) while holding.
+    let (ex, link) = executor_with_faults(
+        Pacing::FollowsLoop,
+        vec!["encoder-jump:3@4.0".parse().unwrap()],
+    );
+    assert!(run(&ex, "calibrate", r#"{"version":1}"#).ok);
+    // A reset is for an arm at rest after its fault: wait until the loop has followed it
+    // there.
+    let started = std::time::Instant::now();
+    loop {
+        let s = link.state();
+        if s.state == "fault" && s.last_fault.is_some_and(|r| r.at_rest) {
+            break;
+        }
+        assert!(
+            started.elapsed() < std::time::Duration::from_secs(60),
+            "no fault at rest: {}",
+            s.state
+        );
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    // The encoder that jumped can no longer be trusted: the reset leaves the arm powered off,
+    // to be calibrated again.
+    let reset = run(&ex, "reset", r#"{"version":1}"#);
+    assert!(reset.ok, "{reset:?}");
+    assert_eq!(reset.final_state.as_deref(), Some("powered-off"));
+    let calibrated = run(&ex, "calibrate", r#"{"version":1}"#);
+    assert!(calibrated.ok, "{calibrated:?}");
+    assert_eq!(calibrated.final_state.as_deref(), Some("holding"));
+    let again = run(&ex, "reset", r#"{"version":1}"#);
+    assert!(!again.ok, "{again:?}");
+    let error = again.error.unwrap();
+    assert_eq!(error.code, "rejected", "{error:?}");
+    assert!(error.message.contains("nothing to reset"), "{error:?}");
 }
 
 #[test]
