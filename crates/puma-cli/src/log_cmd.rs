@@ -6,7 +6,7 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
-use puma_servo::log::{log_files, read_mcaps, Compression, LogSummary, LogTable, Rotation};
+use puma_servo::log::{log_files, read_mcaps, Compression, LogSummary, Rotation};
 
 /// How the MCAP log is written (every command that logs takes these).
 #[derive(Debug, Clone, clap::Args)]
@@ -145,14 +145,16 @@ pub fn run(command: &LogCommand) -> anyhow::Result<()> {
                     let file = std::fs::File::create(path)
                         .with_context(|| format!("creating {}", path.display()))?;
                     let mut w = std::io::BufWriter::new(file);
-                    write_csv(&mut w, &table)
+                    table
+                        .write_csv(&mut w)
                         .and_then(|()| w.flush())
                         .with_context(|| format!("writing {}", path.display()))?;
                 }
                 None => {
                     let stdout = std::io::stdout();
                     let mut w = std::io::BufWriter::new(stdout.lock());
-                    write_csv(&mut w, &table)
+                    table
+                        .write_csv(&mut w)
                         .and_then(|()| w.flush())
                         .context("writing standard output")?;
                 }
@@ -165,7 +167,7 @@ pub fn run(command: &LogCommand) -> anyhow::Result<()> {
                 .iter()
                 .map(|f| std::fs::metadata(f).map(|m| m.len()))
                 .sum::<std::io::Result<u64>>()?;
-            let info = info(&table)?;
+            let info = table.info()?;
             let per_record = if table.rows.is_empty() {
                 0.0
             } else {
@@ -179,9 +181,13 @@ pub fn run(command: &LogCommand) -> anyhow::Result<()> {
                         "records": table.rows.len(),
                         "first_tick": info.first_tick,
                         "last_tick": info.last_tick,
-                        "missing_ticks": info.missing,
-                        "repeated_ticks": info.repeated,
+                        "missing_ticks": info.missing_ticks,
+                        "repeated_ticks": info.repeated_ticks,
                         "duration_s": info.duration_s,
+                        "rms_error_rad": info.rms_error_rad,
+                        "max_error_rad": info.max_error_rad,
+                        "peak_torque_nm": info.peak_torque_nm,
+                        "fault_records": info.fault_records,
                         "bytes": bytes,
                         "bytes_per_record": per_record,
                     })
@@ -191,7 +197,7 @@ pub fn run(command: &LogCommand) -> anyhow::Result<()> {
                 println!("records:        {}", table.rows.len());
                 println!(
                     "ticks:          {} to {} ({} missing, {} repeated)",
-                    info.first_tick, info.last_tick, info.missing, info.repeated
+                    info.first_tick, info.last_tick, info.missing_ticks, info.repeated_ticks
                 );
                 println!("arm time:       {:.3} s", info.duration_s);
                 println!("bytes on disk:  {bytes} ({per_record:.1} per record)");
@@ -199,60 +205,4 @@ pub fn run(command: &LogCommand) -> anyhow::Result<()> {
         }
     }
     Ok(())
-}
-
-fn write_csv(w: &mut impl Write, table: &LogTable) -> std::io::Result<()> {
-    writeln!(w, "{}", table.columns.join(","))?;
-    for row in &table.rows {
-        for (i, cell) in row.iter().enumerate() {
-            if i > 0 {
-                w.write_all(b",")?;
-            }
-            write!(w, "{cell}")?;
-        }
-        w.write_all(b"\n")?;
-    }
-    Ok(())
-}
-
-struct Info {
-    first_tick: u64,
-    last_tick: u64,
-    missing: u64,
-    repeated: u64,
-    duration_s: f64,
-}
-
-/// Tick continuity: a tick number not one more than the previous is a gap (missing ticks) or a
-/// repeat.
-fn info(table: &LogTable) -> anyhow::Result<Info> {
-    let tick = table.column("tick")?;
-    let t = table.column("t_s")?;
-    let value = |row: &Vec<puma_servo::log::columns::Cell>, i: usize| {
-        row[i]
-            .as_f64()
-            .ok_or_else(|| anyhow::anyhow!("column {} is not a number", table.columns[i]))
-    };
-    let mut out = Info {
-        first_tick: 0,
-        last_tick: 0,
-        missing: 0,
-        repeated: 0,
-        duration_s: 0.0,
-    };
-    let mut previous: Option<u64> = None;
-    for row in &table.rows {
-        let k = value(row, tick)? as u64;
-        match previous {
-            None => out.first_tick = k,
-            Some(p) if k > p => out.missing += k - p - 1,
-            Some(_) => out.repeated += 1,
-        }
-        previous = Some(k);
-        out.last_tick = k;
-    }
-    if let (Some(first), Some(last)) = (table.rows.first(), table.rows.last()) {
-        out.duration_s = value(last, t)? - value(first, t)?;
-    }
-    Ok(out)
 }

@@ -25,7 +25,7 @@ pub mod ros_topics;
 pub use csv_out::read_csv_rows;
 pub use drain::LogSummary;
 pub use mcap_out::{Compression, Rotation};
-pub use read::{log_files, read_mcap, read_mcaps, LogTable};
+pub use read::{log_files, read_mcap, read_mcaps, LogInfo, LogTable};
 pub use record::TickRecord;
 pub use ring::{LogCounters, LogProducer};
 pub use ros_topics::RosTopics;

@@ -127,3 +127,109 @@ pub fn read_mcaps(paths: &[PathBuf]) -> std::io::Result<LogTable> {
     }
     Ok(all)
 }
+
+/// A log's summary: tick continuity (a tick number not one more than the previous is a gap of
+/// missing ticks, or a repeat), its span of arm time, and per joint the tracking error
+/// (`error` = q_des - q) and torque figures over every record.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct LogInfo {
+    /// Records read.
+    pub records: usize,
+    /// First tick number.
+    pub first_tick: u64,
+    /// Last tick number.
+    pub last_tick: u64,
+    /// Ticks missing between records.
+    pub missing_ticks: u64,
+    /// Records whose tick did not increase.
+    pub repeated_ticks: u64,
+    /// Arm time from the first record to the last (s).
+    pub duration_s: f64,
+    /// Per joint, the RMS tracking error (rad).
+    pub rms_error_rad: [f64; 6],
+    /// Per joint, the largest tracking error (rad).
+    pub max_error_rad: [f64; 6],
+    /// Per joint, the largest commanded torque (N m).
+    pub peak_torque_nm: [f64; 6],
+    /// Records in `fault` or `emergency-stop`.
+    pub fault_records: usize,
+}
+
+impl LogTable {
+    /// The summary of these records.
+    pub fn info(&self) -> std::io::Result<LogInfo> {
+        let tick = self.column("tick")?;
+        let t = self.column("t_s")?;
+        let state = self.column("state")?;
+        let errors = (1..=6)
+            .map(|j| self.column(&format!("error{j}")))
+            .collect::<std::io::Result<Vec<_>>>()?;
+        let torques = (1..=6)
+            .map(|j| self.column(&format!("tau{j}")))
+            .collect::<std::io::Result<Vec<_>>>()?;
+        let value = |row: &Vec<Cell>, i: usize| {
+            row[i].as_f64().ok_or_else(|| {
+                std::io::Error::new(
+                    std::io::ErrorKind::InvalidData,
+                    format!("column {} is not a number", self.columns[i]),
+                )
+            })
+        };
+        let mut out = LogInfo {
+            records: self.rows.len(),
+            first_tick: 0,
+            last_tick: 0,
+            missing_ticks: 0,
+            repeated_ticks: 0,
+            duration_s: 0.0,
+            rms_error_rad: [0.0; 6],
+            max_error_rad: [0.0; 6],
+            peak_torque_nm: [0.0; 6],
+            fault_records: 0,
+        };
+        let mut previous: Option<u64> = None;
+        let mut sum_squares = [0.0; 6];
+        for row in &self.rows {
+            let k = value(row, tick)? as u64;
+            match previous {
+                None => out.first_tick = k,
+                Some(p) if k > p => out.missing_ticks += k - p - 1,
+                Some(_) => out.repeated_ticks += 1,
+            }
+            previous = Some(k);
+            out.last_tick = k;
+            for j in 0..6 {
+                let e = value(row, errors[j])?;
+                sum_squares[j] += e * e;
+                out.max_error_rad[j] = out.max_error_rad[j].max(e.abs());
+                out.peak_torque_nm[j] = out.peak_torque_nm[j].max(value(row, torques[j])?.abs());
+            }
+            if matches!(&row[state], Cell::Str(s) if s == "fault" || s == "emergency-stop") {
+                out.fault_records += 1;
+            }
+        }
+        if let (Some(first), Some(last)) = (self.rows.first(), self.rows.last()) {
+            out.duration_s = value(last, t)? - value(first, t)?;
+            for j in 0..6 {
+                out.rms_error_rad[j] = (sum_squares[j] / self.rows.len() as f64).sqrt();
+            }
+        }
+        Ok(out)
+    }
+
+    /// Writes the records as CSV, a header of the column names first (the columns of the
+    /// loop's own `run.csv`).
+    pub fn write_csv(&self, w: &mut impl std::io::Write) -> std::io::Result<()> {
+        writeln!(w, "{}", self.columns.join(","))?;
+        for row in &self.rows {
+            for (i, cell) in row.iter().enumerate() {
+                if i > 0 {
+                    w.write_all(b",")?;
+                }
+                write!(w, "{cell}")?;
+            }
+            w.write_all(b"\n")?;
+        }
+        Ok(())
+    }
+}
