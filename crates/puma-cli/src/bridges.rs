@@ -4,6 +4,15 @@
 use puma_model::Model;
 use puma_net::Keys;
 
+/// The arm's URDF as `puma export urdf` writes it, with the supervisor's limits: what the
+/// bridges publish and the web page draws.
+pub fn arm_urdf(model: &Model) -> anyhow::Result<String> {
+    Ok(puma_export::urdf::urdf(
+        model,
+        &puma_export::ExportLimits::supervisor(&puma_hw::IoConfig::puma560()),
+    )?)
+}
+
 /// `--ros2` and its options.
 #[derive(clap::Args, Debug, Clone, Default)]
 pub struct BridgeArgs {
@@ -40,12 +49,9 @@ impl Bridges {
         model: &Model,
         args: &BridgeArgs,
     ) -> anyhow::Result<Self> {
-        // `puma export urdf`'s, with the supervisor's limits: written once for both bridges.
+        // Written once for both bridges.
         let urdf = if Self::asked(args) {
-            puma_export::urdf::urdf(
-                model,
-                &puma_export::ExportLimits::supervisor(&puma_hw::IoConfig::puma560()),
-            )?
+            arm_urdf(model)?
         } else {
             String::new()
         };

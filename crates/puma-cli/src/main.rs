@@ -26,6 +26,7 @@ mod plant_args;
 mod poses_cmd;
 mod serve_cmd;
 mod servo_cmd;
+mod web_cmd;
 
 #[derive(Parser, Debug)]
 #[command(
@@ -233,10 +234,13 @@ enum Command {
     Serve {
         #[command(flatten)]
         net: serve_cmd::NetArgs,
+        // Boxed: the arm's options are most of the command's size.
         #[command(flatten)]
-        control: serve_cmd::ControlArgs,
+        control: Box<serve_cmd::ControlArgs>,
         #[command(flatten)]
         bridges: bridges::BridgeArgs,
+        #[command(flatten)]
+        web: web_cmd::ServeWebArgs,
     },
     /// Run one network node on its own (for a network of PCs).
     Node {
@@ -305,6 +309,14 @@ enum NodeCommand {
         net: serve_cmd::NetArgs,
         #[command(flatten)]
         bridges: bridges::BridgeArgs,
+    },
+    /// The operator's web page on a PC of its own: a Zenoh client of the arm's nodes (its own
+    /// credentials in --zenoh-config), serving http://ADDR/.
+    Web {
+        #[command(flatten)]
+        net: serve_cmd::NetArgs,
+        #[command(flatten)]
+        web: web_cmd::WebNodeArgs,
     },
 }
 
@@ -541,7 +553,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             net,
             control,
             bridges,
-        } => serve_cmd::serve(&model, &plant, &net, &control, &bridges)?,
+            web,
+        } => serve_cmd::serve(&model, &plant, &net, &control, &bridges, &web)?,
         Command::Node { node } => match node {
             NodeCommand::Control { net, control } => {
                 serve_cmd::control_node(&model, &plant, &net, &control)?
@@ -554,6 +567,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             } => serve_cmd::task_node(&model, &net, serve_plan, tool.as_deref())?,
             NodeCommand::Camera { net, camera } => serve_cmd::camera_node(&plant, &net, &camera)?,
             NodeCommand::Bridge { net, bridges } => serve_cmd::bridge_node(&model, &net, &bridges)?,
+            NodeCommand::Web { net, web } => serve_cmd::web_node(&model, &net, &web)?,
         },
         Command::Bench { json, quick } => {
             let effort = if quick {

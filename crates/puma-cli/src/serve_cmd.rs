@@ -321,9 +321,24 @@ pub fn serve(
     net: &NetArgs,
     control_args: &ControlArgs,
     bridge_args: &crate::bridges::BridgeArgs,
+    web_args: &crate::web_cmd::ServeWebArgs,
 ) -> anyhow::Result<()> {
     let keys = Keys::new(&net.arm)?;
     let options = net_options(net, true);
+    // Checked before anything starts: who may use the page, and whether the web server can
+    // join this network.
+    let web_access = if web_args.no_http {
+        None
+    } else {
+        let access = crate::web_cmd::access_of(net.zenoh_config.as_deref(), &keys)?;
+        if access.login_required() && web_args.web_zenoh_config.is_none() {
+            anyhow::bail!(
+                "--zenoh-config has a user dictionary: the web server needs credentials of its own \
+                 (--web-zenoh-config config/zenoh-web.json5), or --no-http"
+            );
+        }
+        Some(access)
+    };
     let (arm, truth) = start_arm(model, plant, control_args)?;
     let bare_model = model;
     let model = &with_tool(model, load_tool(control_args.tool.as_deref())?.as_ref());
@@ -355,7 +370,28 @@ pub fn serve(
     );
     // The bridges after the nodes: the model they show is the arm's, without the tool.
     let bridges = crate::bridges::Bridges::start(&session, &keys, bare_model, bridge_args)?;
+    // The web server last, a client of this process's endpoints with a session of its own.
+    let web = match web_access {
+        Some(access) => {
+            let web_net = NetOptions {
+                config_file: web_args.web_zenoh_config.clone(),
+                listen: Vec::new(),
+                connect: own_endpoints(&options)?,
+            };
+            let web_options = crate::web_cmd::web_options(
+                bare_model,
+                &keys,
+                web_args.http,
+                access,
+                control_args.log_dir.clone(),
+                &control_args.scene,
+            )?;
+            Some(crate::web_cmd::start(web_options, web_net)?)
+        }
+        None => None,
+    };
     wait_for_stop(net)?;
+    crate::web_cmd::finish(web)?;
     bridges.finish()?;
     drop(tasks);
     drop(planner);
@@ -363,6 +399,46 @@ pub fn serve(
     finish_cameras(cameras)?;
     finish_control(control)?;
     puma_net::close_session(session);
+    Ok(())
+}
+
+/// Where this process listens, for a client of its own to connect to: the listen endpoints
+/// given, or the configuration file's.
+fn own_endpoints(options: &NetOptions) -> anyhow::Result<Vec<String>> {
+    if !options.listen.is_empty() {
+        return Ok(options.listen.clone());
+    }
+    let from_file = options.config_file.as_ref().and_then(|path| {
+        let config = puma_net::zenoh::Config::from_file(path).ok()?;
+        serde_json::from_str::<Vec<String>>(&config.get_json("listen/endpoints").ok()?).ok()
+    });
+    match from_file {
+        Some(endpoints) if !endpoints.is_empty() => Ok(endpoints),
+        _ => anyhow::bail!(
+            "the web server cannot tell where this process listens: give --listen, or --no-http"
+        ),
+    }
+}
+
+/// `puma node web`: the operator's page, a client of the nodes `net` reaches.
+pub fn web_node(
+    model: &Model,
+    net: &NetArgs,
+    web: &crate::web_cmd::WebNodeArgs,
+) -> anyhow::Result<()> {
+    let keys = Keys::new(&net.arm)?;
+    let access = crate::web_cmd::access_of(web.web_access.as_deref(), &keys)?;
+    let options = crate::web_cmd::web_options(
+        model,
+        &keys,
+        web.http,
+        access,
+        web.log_dir.clone(),
+        &web.scene,
+    )?;
+    let server = crate::web_cmd::start(options, net_options(net, false))?;
+    wait_for_stop(net)?;
+    crate::web_cmd::finish(Some(server))?;
     Ok(())
 }
 

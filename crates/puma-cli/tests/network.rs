@@ -77,6 +77,10 @@ fn serve(name: &str, extra: &[&str]) -> (String, Limited) {
     if !extra.contains(&"--cameras") {
         args.extend_from_slice(&["--cameras", "none"]);
     }
+    // The web page only where a test asks for it (its own port).
+    if !extra.contains(&"--http") {
+        args.push("--no-http");
+    }
     args.extend_from_slice(extra);
     let process = puma(name, &args);
     (endpoint, process)
@@ -314,6 +318,36 @@ fn only_operators_may_command_while_anyone_may_observe() {
     std::thread::sleep(Duration::from_millis(200));
     assert_eq!(watch.get().unwrap()["state"], "holding");
     assert_eq!(watch.get().unwrap()["motion"]["motion_id"], 0);
+    // The operator's teleoperation is carried out (the access-control list declares the
+    // control node's teleop subscriber to commanders, without which a client publishes
+    // nowhere), and ends with the dead-man when it stops.
+    let teleop = operator
+        .declare_publisher("puma/puma560/teleop")
+        .wait()
+        .unwrap();
+    let jog = || {
+        for _ in 0..30 {
+            teleop
+                .put(r#"{"version":1,"joint_rad_s":[0.1,0,0,0,0,0]}"#)
+                .wait()
+                .unwrap();
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    };
+    let jogging = std::thread::scope(|scope| {
+        scope.spawn(jog);
+        watch.wait_for("the operator's stream", Duration::from_secs(10), |s| {
+            s["state"] == "streaming"
+        })
+    });
+    assert_eq!(jogging["state"], "streaming");
+    let stopped = watch.wait_for("the dead-man's stop", Duration::from_secs(10), |s| {
+        s["state"] == "holding"
+    });
+    assert_eq!(
+        stopped["motion"]["stop_cause"], "deadman-timeout",
+        "{stopped}"
+    );
     // A wrong password does not get in at all.
     let mut config = zenoh::Config::default();
     config.insert_json5("mode", "\"client\"").unwrap();
@@ -1100,16 +1134,15 @@ fn a_camera_node_of_its_own_serves_the_visual_servo_and_killing_it_mid_servo_sto
     let r = servo.join().unwrap();
     assert_eq!(r["ok"], false, "{r}");
     assert_eq!(r["error"]["code"], "fault", "{r}");
-    // With no more frames no more twists are streamed, and the control node's stream dead-man
-    // (0.1 s) stops the arm before the task's own data limit (0.3 s here) runs out: the task
-    // sees the arm leave the stream and says so. (At the default limit the task's own stop
-    // comes first, 60 ms after the last frame's delivery.)
+    // With no more frames the task re-sends its last twist only while that frame's data is
+    // within its limit (0.3 s here), so the stream's dead-man, which watches the task node,
+    // never fires: the task's own limit ends the servo, and the task stops the arm.
     let v = &r["vision"];
-    assert_eq!(v["ended"], "stream-ended", "{r}");
-    assert_eq!(
-        stopped["motion"]["stop_cause"], "deadman-timeout",
-        "{stopped}"
-    );
+    assert_eq!(v["ended"], "target-lost", "{r}");
+    let age = v["data_age_at_loss_s"].as_f64().unwrap();
+    assert!(age >= limit_s && age < limit_s + 0.05, "{r}");
+    assert!(v["travel_after_lost_m"].as_f64().unwrap() < 0.02, "{r}");
+    assert_eq!(stopped["motion"]["stop_cause"], "requested", "{stopped}");
     assert_eq!(stopped["motion"]["active"], false, "{stopped}");
 }
 
@@ -1396,4 +1429,95 @@ fn foxglove_shows_the_arm_to_an_independent_websocket_client() {
     assert_eq!(summary["refused"], 0, "{summary}");
     assert_eq!(summary["description_subscriptions"], 1, "{summary}");
     assert!(summary["events"].as_u64().unwrap() >= 2, "{summary}");
+}
+
+/// The operator's page in a real browser (Debian's Chromium through Selenium), against `puma
+/// serve` with access control, the web server a Zenoh client with its own credentials; the arm
+/// watched independently over Zenoh (`web_peer.py`): log in, calibrate, load
+/// examples/table2.toml, plan, follow; jog and release; an observer refused; the 3D view not
+/// blank; the page closed mid-jog stops the arm. Screenshots in out/web/.
+#[test]
+fn the_operators_page_in_a_real_browser_commands_through_the_task_api_and_stops_with_the_page() {
+    let _h = harness();
+    python_has_zenoh();
+    for tool in ["/usr/bin/chromium", "/usr/bin/chromedriver"] {
+        assert!(
+            Path::new(tool).exists(),
+            "{tool} is missing: the README's test command installs Debian's chromium and chromium-driver"
+        );
+    }
+    let http = format!("127.0.0.1:{}", free_port());
+    let (endpoint, serve) = serve(
+        "puma serve (web)",
+        &[
+            "--zenoh-config",
+            "config/zenoh-acl.json5",
+            "--web-zenoh-config",
+            "config/zenoh-web.json5",
+            "--http",
+            &http,
+        ],
+    );
+    let url = format!("http://{http}/");
+    let out_dir = repo().join("out/web");
+    let out = python(
+        &[
+            "crates/puma-cli/tests/peers/web_peer.py",
+            "--url",
+            &url,
+            "--endpoint",
+            &endpoint,
+            "--knots",
+            "examples/table2.toml",
+            "--out",
+            out_dir.to_str().unwrap(),
+        ],
+        Duration::from_secs(400),
+        "web_peer.py (needs pip install -r clients/python/requirements.txt and Chromium)",
+    );
+    let served = serve.terminate(Duration::from_secs(30));
+    assert!(
+        out.status.success(),
+        "web_peer.py failed:\n{}\n{}\npuma serve:\n{}",
+        out.stdout,
+        out.stderr,
+        served.stderr
+    );
+    println!("{}", out.stdout.trim());
+    let figures: Value = serde_json::from_str(out.stdout.lines().last().unwrap()).unwrap();
+    assert_eq!(
+        figures["release_stop_cause"], "deadman-timeout",
+        "{figures}"
+    );
+    assert_eq!(figures["close_stop_cause"], "deadman-timeout", "{figures}");
+    assert!(
+        figures["jog_moved_rad"].as_f64().unwrap() > 0.02,
+        "{figures}"
+    );
+    // The server's own account of it: two pages (the operator's browser, the observer's
+    // socket), the observer's requests and the unauthenticated one refused, the jog forwarded.
+    let summary_line = served
+        .stderr
+        .lines()
+        .find_map(|l| l.strip_prefix("puma web: {"))
+        .map(|rest| format!("{{{rest}"))
+        .unwrap_or_else(|| panic!("no web summary in:\n{}", served.stderr));
+    let summary: Value = serde_json::from_str(&summary_line).unwrap();
+    assert!(summary["pages_opened"].as_u64().unwrap() >= 2, "{summary}");
+    assert!(summary["refused"].as_u64().unwrap() >= 3, "{summary}");
+    assert!(
+        summary["tasks_forwarded"].as_u64().unwrap() >= 3,
+        "{summary}"
+    );
+    assert!(summary["jog_commands"].as_u64().unwrap() > 10, "{summary}");
+    assert_eq!(summary["bad_states"], 0, "{summary}");
+    for shot in [
+        "watch.png",
+        "view.png",
+        "teach.png",
+        "follow.png",
+        "jog.png",
+    ] {
+        assert!(out_dir.join(shot).exists(), "no {shot}");
+    }
 }
