@@ -428,6 +428,20 @@ pub fn web_node(
 ) -> anyhow::Result<()> {
     let keys = Keys::new(&net.arm)?;
     let access = crate::web_cmd::access_of(web.web_access.as_deref(), &keys)?;
+    // A web server with credentials of its own on a network without its users would give
+    // every visitor those credentials' rights.
+    if !access.login_required() {
+        if let Some(config) = &net.zenoh_config {
+            if crate::web_cmd::has_credentials(config)? {
+                anyhow::bail!(
+                    "{} gives the web server credentials, but no --web-access says who may use \
+                     the page: every visitor would command with them (give --web-access \
+                     config/zenoh-acl.json5, the network's users and access control)",
+                    config.display()
+                );
+            }
+        }
+    }
     let options = crate::web_cmd::web_options(
         model,
         &keys,

@@ -104,6 +104,17 @@ pub fn access_of(file: Option<&Path>, keys: &Keys) -> anyhow::Result<Access> {
     }
 }
 
+/// Whether the Zenoh configuration `path` holds credentials (a user/password to log in with).
+pub fn has_credentials(path: &Path) -> anyhow::Result<bool> {
+    let config = puma_net::zenoh::Config::from_file(path)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+    Ok(config
+        .get_json("transport/auth/usrpwd/user")
+        .ok()
+        .and_then(|text| serde_json::from_str::<Option<String>>(&text).ok().flatten())
+        .is_some())
+}
+
 /// Starts the server, saying where and who may log in.
 pub fn start(options: WebOptions, net: NetOptions) -> anyhow::Result<WebServer> {
     let login = if options.access.login_required() {

@@ -1327,7 +1327,9 @@ impl PeerRun {
 /// `puma serve` with `serve_args`, then the Python `peer` (under `tests/peers/`) with
 /// `peer_args`, `--endpoint` and `--urdf` (`puma export urdf`'s file); `puma serve` is stopped
 /// when the peer is done, and the test fails with both outputs if the peer did.
-fn run_bridge_peer(name: &str, serve_args: &[&str], peer: &str, peer_args: &[&str]) -> PeerRun {
+/// `puma export urdf` written into a temporary folder of its own, named after `name`: the
+/// folder and the file.
+fn exported_urdf(name: &str) -> (PathBuf, PathBuf) {
     let dir = std::env::temp_dir().join(format!("puma-{name}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let urdf = dir.join("puma560.urdf");
@@ -1339,6 +1341,11 @@ fn run_bridge_peer(name: &str, serve_args: &[&str], peer: &str, peer_args: &[&st
         "puma export urdf",
     );
     assert!(export.status.success(), "{}", export.stderr);
+    (dir, urdf)
+}
+
+fn run_bridge_peer(name: &str, serve_args: &[&str], peer: &str, peer_args: &[&str]) -> PeerRun {
+    let (dir, urdf) = exported_urdf(name);
     let (endpoint, serve) = serve(&format!("puma serve ({name})"), serve_args);
     let script = format!("crates/puma-cli/tests/peers/{peer}");
     let mut args = vec![
@@ -1431,11 +1438,13 @@ fn foxglove_shows_the_arm_to_an_independent_websocket_client() {
     assert!(summary["events"].as_u64().unwrap() >= 2, "{summary}");
 }
 
-/// The operator's page in a real browser (Debian's Chromium through Selenium), against `puma
-/// serve` with access control, the web server a Zenoh client with its own credentials; the arm
-/// watched independently over Zenoh (`web_peer.py`): log in, calibrate, load
-/// examples/table2.toml, plan, follow; jog and release; an observer refused; the 3D view not
-/// blank; the page closed mid-jog stops the arm. Screenshots in out/web/.
+/// The operator's page in a real browser (Debian's Chromium through Selenium), served by
+/// `puma node web` (a Zenoh client with its own credentials, the users and roles of the sample
+/// access control) beside `puma serve`; the arm watched independently over Zenoh
+/// (`web_peer.py`): log in, calibrate, load examples/table2.toml, plan, follow; a plan with an
+/// unreachable knot refused and the knot highlighted; jog and release; an observer refused;
+/// the logs listed and downloaded; the 3D view not blank; the page closed mid-jog stops the
+/// arm. Screenshots in out/web/.
 #[test]
 fn the_operators_page_in_a_real_browser_commands_through_the_task_api_and_stops_with_the_page() {
     let _h = harness();
@@ -1446,14 +1455,41 @@ fn the_operators_page_in_a_real_browser_commands_through_the_task_api_and_stops_
             "{tool} is missing: the README's test command installs Debian's chromium and chromium-driver"
         );
     }
-    let http = format!("127.0.0.1:{}", free_port());
+    // A recorded run for the logs panel (a finished file: the one a control node is writing
+    // reads back only once closed).
+    let logs = std::env::temp_dir().join(format!("puma-web-logs-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&logs);
+    let logs_arg = logs.to_str().unwrap();
+    let recorded = common::run(
+        Command::new(env!("CARGO_BIN_EXE_puma")).args([
+            "servo-stats",
+            "--seconds",
+            "1",
+            "--log",
+            logs_arg,
+        ]),
+        Duration::from_secs(120),
+        "puma servo-stats --log",
+    );
+    assert!(recorded.status.success(), "{}", recorded.stderr);
     let (endpoint, serve) = serve(
-        "puma serve (web)",
+        "puma serve (for the web node)",
+        &["--zenoh-config", "config/zenoh-acl.json5"],
+    );
+    let http = format!("127.0.0.1:{}", free_port());
+    let web = puma(
+        "puma node web",
         &[
+            "node",
+            "web",
+            "--connect",
+            &endpoint,
             "--zenoh-config",
-            "config/zenoh-acl.json5",
-            "--web-zenoh-config",
             "config/zenoh-web.json5",
+            "--web-access",
+            "config/zenoh-acl.json5",
+            "--log-dir",
+            logs_arg,
             "--http",
             &http,
         ],
@@ -1471,16 +1507,20 @@ fn the_operators_page_in_a_real_browser_commands_through_the_task_api_and_stops_
             "examples/table2.toml",
             "--out",
             out_dir.to_str().unwrap(),
+            "--logs",
         ],
         Duration::from_secs(400),
         "web_peer.py (needs pip install -r clients/python/requirements.txt and Chromium)",
     );
+    let web_run = web.terminate(Duration::from_secs(30));
     let served = serve.terminate(Duration::from_secs(30));
+    std::fs::remove_dir_all(&logs).ok();
     assert!(
         out.status.success(),
-        "web_peer.py failed:\n{}\n{}\npuma serve:\n{}",
+        "web_peer.py failed:\n{}\n{}\npuma node web:\n{}\npuma serve:\n{}",
         out.stdout,
         out.stderr,
+        web_run.stderr,
         served.stderr
     );
     println!("{}", out.stdout.trim());
@@ -1494,19 +1534,23 @@ fn the_operators_page_in_a_real_browser_commands_through_the_task_api_and_stops_
         figures["jog_moved_rad"].as_f64().unwrap() > 0.02,
         "{figures}"
     );
+    assert!(
+        figures["log_csv_rows"].as_u64().unwrap() > 1000,
+        "{figures}"
+    );
     // The server's own account of it: two pages (the operator's browser, the observer's
     // socket), the observer's requests and the unauthenticated one refused, the jog forwarded.
-    let summary_line = served
+    let summary_line = web_run
         .stderr
         .lines()
         .find_map(|l| l.strip_prefix("puma web: {"))
         .map(|rest| format!("{{{rest}"))
-        .unwrap_or_else(|| panic!("no web summary in:\n{}", served.stderr));
+        .unwrap_or_else(|| panic!("no web summary in:\n{}", web_run.stderr));
     let summary: Value = serde_json::from_str(&summary_line).unwrap();
     assert!(summary["pages_opened"].as_u64().unwrap() >= 2, "{summary}");
     assert!(summary["refused"].as_u64().unwrap() >= 3, "{summary}");
     assert!(
-        summary["tasks_forwarded"].as_u64().unwrap() >= 3,
+        summary["tasks_forwarded"].as_u64().unwrap() >= 4,
         "{summary}"
     );
     assert!(summary["jog_commands"].as_u64().unwrap() > 10, "{summary}");
@@ -1516,8 +1560,60 @@ fn the_operators_page_in_a_real_browser_commands_through_the_task_api_and_stops_
         "view.png",
         "teach.png",
         "follow.png",
+        "teach-refused.png",
         "jog.png",
+        "logs.png",
     ] {
         assert!(out_dir.join(shot).exists(), "no {shot}");
     }
+}
+
+/// `puma serve --http` serves the page itself (no access control: open, and it says so): the
+/// page and its files, the URDF as `puma export urdf` writes it, a task through the page's API
+/// and the state on its socket; an injected fault in words on the page's banner, and the
+/// reset's refusal (the amplifier still tripped) shown (`web_http_peer.py`).
+#[test]
+fn puma_serve_serves_the_page_itself() {
+    let _h = harness();
+    let (dir, urdf) = exported_urdf("web-http");
+    let http = format!("127.0.0.1:{}", free_port());
+    // Joint 2's amplifier trips at 20 s of arm time, after the API's checks.
+    std::fs::create_dir_all(repo().join("out/web")).unwrap();
+    let (_endpoint, serve) = serve(
+        "puma serve (http)",
+        &["--http", &http, "--inject", "amp-fault:2@20"],
+    );
+    let out = python(
+        &[
+            "crates/puma-cli/tests/peers/web_http_peer.py",
+            "--url",
+            &format!("http://{http}/"),
+            "--urdf",
+            urdf.to_str().unwrap(),
+        ],
+        Duration::from_secs(300),
+        "web_http_peer.py",
+    );
+    let served = serve.terminate(Duration::from_secs(30));
+    std::fs::remove_dir_all(&dir).ok();
+    assert!(
+        out.status.success(),
+        "web_http_peer.py failed:\n{}\n{}\npuma serve:\n{}",
+        out.stdout,
+        out.stderr,
+        served.stderr
+    );
+    assert!(
+        served
+            .stderr
+            .contains("no login (the network has no access control)"),
+        "{}",
+        served.stderr
+    );
+    assert!(
+        served.stderr.contains("\"tasks_forwarded\":2"),
+        "{}",
+        served.stderr
+    );
+    println!("{}", out.stdout.trim());
 }

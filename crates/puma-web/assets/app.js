@@ -13,7 +13,7 @@ const JOG_PERIOD_MS = 50;
 const JOG_MAX = { joint_rad_s: 0.5, linear_m_s: 0.1, angular_rad_s: 0.5 };
 
 // What the browser tests and the benchmark read.
-const stats = { states: 0, latenciesMs: [], lastState: null, lastOutcome: null, events: [], viewReady: false, viewError: null, jogSent: 0, refused: [], arrivals: [] };
+const stats = { states: 0, latenciesMs: [], lastState: null, lastOutcome: null, events: [], viewReady: false, viewError: null, jogSent: 0, refused: [], arrivals: [], readyMs: null };
 window.puma = stats;
 
 let session = null;
@@ -123,6 +123,8 @@ let lastPlotRedraw = 0;
 function onState(s) {
   stats.states += 1;
   stats.lastState = s;
+  // Ready: the first state shown in a built view (ms since the navigation began).
+  if (stats.readyMs == null && stats.viewReady) stats.readyMs = performance.now();
   const latency = Date.now() - Number(s.published_unix_ns) / 1e6;
   stats.latenciesMs.push(latency);
   if (stats.latenciesMs.length > 500) stats.latenciesMs.shift();

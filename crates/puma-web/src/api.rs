@@ -389,15 +389,23 @@ pub(crate) async fn knots_to_toml(
     }
 }
 
+/// The log directory, or the refusal of a server without one.
+fn log_dir(shared: &Shared) -> Result<std::path::PathBuf, Response> {
+    shared.options.log_dir.clone().ok_or_else(|| {
+        refusal(
+            StatusCode::NOT_FOUND,
+            TaskError::invalid("logs", "this server has no log directory (--log-dir)"),
+        )
+    })
+}
+
 pub(crate) async fn logs(State(shared): State<Arc<Shared>>, headers: HeaderMap) -> Response {
     if let Err(r) = caller(&shared, &headers) {
         return r;
     }
-    let Some(dir) = shared.options.log_dir.clone() else {
-        return refusal(
-            StatusCode::NOT_FOUND,
-            TaskError::invalid("logs", "this server has no log directory (--log-dir)"),
-        );
+    let dir = match log_dir(&shared) {
+        Ok(d) => d,
+        Err(r) => return r,
     };
     match tokio::task::spawn_blocking(move || crate::logs::list(&dir)).await {
         Ok(Ok(runs)) => (
@@ -431,11 +439,9 @@ pub(crate) async fn log_file(
     if let Err(r) = caller(&shared, &headers) {
         return r;
     }
-    let Some(dir) = shared.options.log_dir.clone() else {
-        return refusal(
-            StatusCode::NOT_FOUND,
-            TaskError::invalid("logs", "this server has no log directory (--log-dir)"),
-        );
+    let dir = match log_dir(&shared) {
+        Ok(d) => d,
+        Err(r) => return r,
     };
     let as_csv = match query.format.as_deref() {
         None => false,

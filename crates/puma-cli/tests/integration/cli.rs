@@ -381,3 +381,37 @@ fn vision_faults_are_refused_where_no_camera_runs_and_bad_ones_are_named() {
         out.stderr
     );
 }
+
+/// The web page is never a way around the network's access control: a web server with
+/// credentials must know the network's users, before anything starts.
+#[test]
+fn the_web_server_refuses_to_lend_its_credentials_to_every_visitor() {
+    let config = |name: &str| format!("{}/../../config/{name}", env!("CARGO_MANIFEST_DIR"));
+    // `puma serve` with a user dictionary but no credentials of the web server's own.
+    let acl = config("zenoh-acl.json5");
+    let out = puma_raw(&["serve", "--zenoh-config", &acl], "");
+    assert_ne!(out.code(), 0, "{}", out.stderr);
+    assert!(
+        out.stderr.contains("--web-zenoh-config") && out.stderr.contains("--no-http"),
+        "{}",
+        out.stderr
+    );
+    // `puma node web` with the web server's credentials but no --web-access.
+    let out = puma_raw(
+        &[
+            "node",
+            "web",
+            "--zenoh-config",
+            &config("zenoh-web.json5"),
+            "--connect",
+            "tcp/127.0.0.1:9",
+        ],
+        "",
+    );
+    assert_ne!(out.code(), 0, "{}", out.stderr);
+    assert!(
+        out.stderr.contains("no --web-access") && out.stderr.contains("every visitor"),
+        "{}",
+        out.stderr
+    );
+}

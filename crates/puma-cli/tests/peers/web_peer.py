@@ -12,6 +12,7 @@ import os
 import sys
 import threading
 import time
+import traceback
 import urllib.error
 import urllib.request
 
@@ -163,6 +164,10 @@ class Http:
         except urllib.error.HTTPError as e:
             return e.code, json.loads(e.read())
 
+    def get(self, path):
+        with self.opener.open(self.url + path, timeout=60) as r:
+            return r.status, r.headers.get("Content-Type"), r.read()
+
     def cookie_header(self):
         return "; ".join(f"{c.name}={c.value}" for c in self.jar)
 
@@ -180,6 +185,7 @@ def main():
     parser.add_argument("--endpoint", required=True)
     parser.add_argument("--knots", required=True)
     parser.add_argument("--out", required=True)
+    parser.add_argument("--logs", action="store_true", help="the server has a log directory: check the logs panel")
     args = parser.parse_args()
     os.makedirs(args.out, exist_ok=True)
     shot = lambda name: os.path.join(args.out, name)
@@ -191,6 +197,7 @@ def main():
 
     arm = ArmWatch(args.endpoint)
     arm.wait("the arm's first state", lambda s: True, 60)
+    wait_for_server(args.url, 60)
 
     step("log in")
     # Log in as operator; the page is ready with states flowing and the 3D view built.
@@ -238,6 +245,20 @@ def main():
     figures["follow_states"] = seen
     figures["follow_max_error_rad"] = max(o["evaluation"]["max_error_rad"])
     driver.save_screenshot(shot("follow.png"))
+    # Knot 2 moved out of reach: the plan is refused and that knot's row highlighted.
+    x = driver.find_elements(By.CSS_SELECTOR, "#knots tbody tr")[2].find_elements(By.TAG_NAME, "input")[1]
+    x.clear()
+    x.send_keys("5")
+    driver.find_element(By.ID, "knots-frame").click()
+    driver.find_element(By.ID, "plan").click()
+    o = outcome_of(driver, 60)
+    check(not o["ok"] and "knot 2" in o["error"]["message"], f"the unreachable plan: {o}")
+    failing = driver.find_elements(By.CSS_SELECTOR, "#knots tbody tr.failing")
+    check(len(failing) == 1 and failing[0].find_element(By.TAG_NAME, "td").text == "2",
+          f"the failing knot is not highlighted: {[f.text for f in failing]}")
+    check(page_value(driver, "document.getElementById('follow').disabled"), "follow offered for a refused plan")
+    figures["refused_plan"] = o["error"]["message"]
+    driver.save_screenshot(shot("teach-refused.png"))
 
     step("jog")
     # Jog: press and hold joint 1 +, release; the dead-man ends the stream.
@@ -290,6 +311,26 @@ def main():
     check(s["state"] == "holding" and moved < 1e-3, f"after the observer: {s['state']}, moved {moved}")
     figures["observer_refused"] = True
 
+    if args.logs:
+        # The logs panel lists the run being written, with its figures; its ticks download as
+        # CSV (an observer may read them).
+        step("logs")
+        driver.find_element(By.CSS_SELECTOR, "nav.tabs button[data-tab='logs']").click()
+        wait_page(driver, "the logs listed", "document.querySelectorAll('#logs tbody tr td a').length > 0", 30)
+        status, _, body = observer.get("/api/logs")
+        runs = json.loads(body)["runs"]
+        mcaps = [r for r in runs if r["file"].endswith(".mcap") and r["info"]]
+        check(mcaps, f"no readable MCAP run listed: {runs}")
+        check(mcaps[0]["info"]["records"] > 1000 and mcaps[0]["info"]["missing_ticks"] == 0,
+              f"the run's figures: {mcaps[0]}")
+        status, content_type, body = observer.get(f"/api/logs/{mcaps[0]['file']}?format=csv")
+        header = body.split(b"\n", 1)[0].decode()
+        check(status == 200 and content_type == "text/csv" and header.startswith("tick,t_s,"),
+              f"the CSV download: {status} {content_type} {header[:80]}")
+        figures["log_files"] = len(runs)
+        figures["log_csv_rows"] = body.count(b"\n") - 1
+        driver.save_screenshot(shot("logs.png"))
+
     step("close mid-jog")
     # The page closed mid-jog: the stream falls silent, the dead-man stops the arm.
     hold_jog(driver, "jog-j1minus")
@@ -306,8 +347,28 @@ def main():
     print(json.dumps(figures))
 
 
+def wait_for_server(url, timeout_s):
+    """Until the web server answers (it may still be joining the network)."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        try:
+            with urllib.request.urlopen(url.rstrip("/") + "/api/session", timeout=5):
+                return
+        except urllib.error.HTTPError:
+            return
+        except (urllib.error.URLError, ConnectionError, TimeoutError):
+            if time.monotonic() > deadline:
+                fail(f"the web server at {url} did not answer within {timeout_s} s")
+            time.sleep(0.2)
+
+
 if __name__ == "__main__":
     try:
         main()
-    finally:
+    except BaseException:
+        # Any error ends the peer at once: the Zenoh session's threads would keep it alive.
+        traceback.print_exc()
         quit_browsers()
+        sys.stderr.flush()
+        os._exit(1)
+    quit_browsers()
