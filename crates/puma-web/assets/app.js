@@ -265,20 +265,23 @@ $('move-pose').onclick = () => task('move', {
   speed_fraction: Number($('move-speed').value),
 });
 
+// The controller task's gains: PD's per joint (six numbers), computed torque's one each.
 const GAINS = {
-  pd: [['kp_nm_per_rad', 'kp (N m/rad)'], ['kd_nm_s_per_rad', 'kd (N m s/rad)']],
-  'pd-gravity': [['kp_nm_per_rad', 'kp (N m/rad)'], ['kd_nm_s_per_rad', 'kd (N m s/rad)']],
-  ct: [['a1_per_s2', 'a1 (1/s^2)'], ['a2_per_s', 'a2 (1/s)']],
-  'ct-full': [['a1_per_s2', 'a1 (1/s^2)'], ['a2_per_s', 'a2 (1/s)']],
+  pd: [['kp_nm_per_rad', 'kp (N m/rad)', 6], ['kd_nm_s_per_rad', 'kd (N m s/rad)', 6]],
+  'pd-gravity': [['kp_nm_per_rad', 'kp (N m/rad)', 6], ['kd_nm_s_per_rad', 'kd (N m s/rad)', 6]],
+  ct: [['a1_per_s2', 'a1 (1/s^2)', 1], ['a2_per_s', 'a2 (1/s)', 1]],
+  'ct-full': [['a1_per_s2', 'a1 (1/s^2)', 1], ['a2_per_s', 'a2 (1/s)', 1]],
 };
 function showGains() {
   const span = $('gains');
   span.textContent = '';
-  for (const [key, label] of GAINS[$('controller-name').value] || []) {
+  for (const [key, label, count] of GAINS[$('controller-name').value] || []) {
     const l = document.createElement('label');
     l.textContent = `${label} `;
     const input = document.createElement('input');
-    input.type = 'text'; input.placeholder = 'default, or 6 numbers'; input.dataset.key = key; input.size = 18;
+    input.type = 'text'; input.placeholder = count === 1 ? 'default, or a number' : 'default, or 6 numbers';
+    input.dataset.key = key; input.dataset.count = String(count); input.size = count === 1 ? 8 : 18;
+    input.id = `gain-${key}`;
     l.append(input);
     span.append(l);
   }
@@ -286,10 +289,13 @@ function showGains() {
 $('controller-name').onchange = showGains;
 showGains();
 $('controller-switch').onclick = () => {
-  const body = { controller: $('controller-name').value };
+  const body = { name: $('controller-name').value };
   for (const input of $('gains').querySelectorAll('input')) {
     const text = input.value.trim();
-    if (text) body[input.dataset.key] = text.split(/[\s,]+/).map(Number);
+    if (!text) continue;
+    const numbers = text.split(/[\s,]+/).map(Number);
+    // One number where the task takes one; the task checks the count and the ranges.
+    body[input.dataset.key] = input.dataset.count === '1' && numbers.length === 1 ? numbers[0] : numbers;
   }
   return task('controller', body);
 };

@@ -24,7 +24,7 @@ from selenium.webdriver.chrome.options import Options
 from selenium.webdriver.chrome.service import Service
 from selenium.webdriver.common.action_chains import ActionChains
 from selenium.webdriver.common.by import By
-from selenium.webdriver.support.ui import WebDriverWait
+from selenium.webdriver.support.ui import Select, WebDriverWait
 
 
 # The browsers this peer started, quit on any exit (a failed check included), so that a held
@@ -222,8 +222,27 @@ def main():
     check(share > 0.05 and colours > 50, f"the 3D view looks blank: {share:.3f} drawn, {colours} colours")
     driver.save_screenshot(shot("watch.png"))
 
-    step("teach")
+    # The controller with gains from the page: computed torque with a1, a2; a gain out of
+    # range refused with the field named.
+    step("controller")
+    Select(driver.find_element(By.ID, "controller-name")).select_by_value("ct")
+    driver.find_element(By.ID, "gain-a1_per_s2").send_keys("400")
+    driver.find_element(By.ID, "gain-a2_per_s").send_keys("40")
+    driver.find_element(By.ID, "controller-switch").click()
+    o = outcome_of(driver, 30)
+    check(o["ok"], f"controller: {o}")
+    arm.wait("the controller ct", lambda s: s["controller"] == "ct", 10)
+    a1 = driver.find_element(By.ID, "gain-a1_per_s2")
+    a1.clear()
+    a1.send_keys("-5")
+    driver.find_element(By.ID, "controller-switch").click()
+    o = outcome_of(driver, 30)
+    check(not o["ok"] and o["error"]["field"] == "a1_per_s2", f"a bad gain: {o}")
+    check("a1_per_s2" in driver.find_element(By.ID, "outcome").text, "the bad gain's field is not shown")
+    figures["bad_gain"] = o["error"]["message"]
+
     # Teach: load Table 2, plan, preview, follow.
+    step("teach")
     driver.find_element(By.CSS_SELECTOR, "nav.tabs button[data-tab='teach']").click()
     driver.find_element(By.ID, "knots-file").send_keys(os.path.abspath(args.knots))
     wait_page(driver, "the knots loaded", "document.querySelectorAll('#knots tbody tr').length === 4", 30)
