@@ -28,6 +28,12 @@ def cpu_s(pid):
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
+def percentile(sorted_values, share):
+    if not sorted_values:
+        return None
+    return round(sorted_values[int(share * (len(sorted_values) - 1))], 2)
+
+
 def main():
     p = argparse.ArgumentParser()
     p.add_argument("--url", required=True)
@@ -64,11 +70,17 @@ def main():
         mover = threading.Thread(target=move_back_and_forth, daemon=True)
         mover.start()
         time.sleep(2)
-        driver.execute_script("window.puma.arrivals.length = 0")
+        driver.execute_script("window.puma.arrivals.length = 0; window.puma.handlerMs.length = 0;"
+                              " window.puma.frameMs.length = 0; window.puma.paints.length = 0; window.puma.paintMs.length = 0")
         cpu0, wall0 = cpu_s(args.web_pid), time.monotonic()
         time.sleep(args.seconds)
         cpu1, wall1 = cpu_s(args.web_pid), time.monotonic()
         arrivals = driver.execute_script("return window.puma.arrivals")
+        paints = sorted(driver.execute_script("return window.puma.paints"))
+        paint_ms = sorted(driver.execute_script("return window.puma.paintMs"))
+        handler_ms = sorted(driver.execute_script("return window.puma.handlerMs"))
+        frame_ms = sorted(driver.execute_script("return window.puma.frameMs"))
+        renderer = driver.execute_script("return window.puma.renderer")
         stop.set()
         latencies = sorted(x[1] for x in arrivals)
         n = len(latencies)
@@ -77,10 +89,25 @@ def main():
             "ready_median_ms": round(statistics.median(ready), 1),
             "states": n,
             "states_per_s": round(n / (wall1 - wall0), 1),
+            # From the state's publication to its arrival in the page, and to the paint that
+            # shows it on screen (the newest state at each animation frame).
             "latency_p50_ms": round(latencies[n // 2], 1),
             "latency_p99_ms": round(latencies[int(0.99 * (n - 1))], 1),
             "latency_max_ms": round(latencies[-1], 1),
+            "paints": len(paints),
+            "to_screen_p50_ms": percentile(paints, 0.5),
+            "to_screen_p99_ms": percentile(paints, 0.99),
+            "to_screen_max_ms": percentile(paints, 1.0),
+            "paint_p50_ms": percentile(paint_ms, 0.5),
+            "paint_p99_ms": percentile(paint_ms, 0.99),
             "web_server_core_fraction": round((cpu1 - cpu0) / (wall1 - wall0), 4),
+            # Where the page's time goes: handling one state, drawing one 3D frame.
+            "page_handler_p50_ms": percentile(handler_ms, 0.5),
+            "page_handler_p99_ms": percentile(handler_ms, 0.99),
+            "frames": len(frame_ms),
+            "frame_p50_ms": percentile(frame_ms, 0.5),
+            "frame_p99_ms": percentile(frame_ms, 0.99),
+            "renderer": renderer,
         }))
     finally:
         driver.quit()

@@ -13,7 +13,7 @@ const JOG_PERIOD_MS = 50;
 const JOG_MAX = { joint_rad_s: 0.5, linear_m_s: 0.1, angular_rad_s: 0.5 };
 
 // What the browser tests and the benchmark read.
-const stats = { states: 0, latenciesMs: [], lastState: null, lastOutcome: null, events: [], viewReady: false, viewError: null, jogSent: 0, refused: [], arrivals: [], readyMs: null };
+const stats = { states: 0, latenciesMs: [], lastState: null, lastOutcome: null, events: [], viewReady: false, viewError: null, jogSent: 0, refused: [], arrivals: [], readyMs: null, handlerMs: [], frameMs: [], paints: [], paintMs: [] };
 window.puma = stats;
 
 let session = null;
@@ -54,8 +54,9 @@ async function start() {
   if (session.role !== 'operator') {
     document.querySelectorAll('button.command').forEach((b) => { b.title = 'observers see everything and command nothing'; });
   }
-  await startView();
+  // The socket first: states flow while the view is built.
   connect();
+  await startView();
   refreshLogs();
 }
 
@@ -81,10 +82,22 @@ $('logout').addEventListener('click', async () => {
 
 async function startView() {
   try {
-    const urdf = await (await fetch('/api/robot.urdf', { credentials: 'same-origin' })).text();
-    const scene = (await getJson('/api/scene')).body;
+    const [urdf, sceneReply] = await Promise.all([
+      fetch('/api/robot.urdf', { credentials: 'same-origin' }).then((r) => r.text()),
+      getJson('/api/scene'),
+    ]);
+    const scene = sceneReply.body;
+    performance.mark('puma-view-data');
     view = new View3d($('view'), urdf, scene ? scene.objects : []);
+    performance.mark('puma-view-built');
+    // Ready: the first frame of the view that shows a measured pose (ms since the navigation
+    // began).
+    view.onFirstPose = (ms) => { stats.readyMs = ms; performance.mark('puma-ready'); };
+    // The newest state at once, so that the view's first frame already shows the arm.
+    if (stats.lastState) view.show(stats.lastState.q_rad, stats.lastState.q_des_rad);
     limits = view.limits;
+    stats.frameMs = view.frameMs;
+    stats.renderer = view.rendererName;
     stats.viewReady = true;
   } catch (e) {
     stats.viewError = String(e);
@@ -119,19 +132,40 @@ function setBar(id, value, low, high, text) {
   bar.title = `limits ${low.toFixed(2)} to ${high.toFixed(2)}`;
 }
 
+// States arrive at up to 50 Hz; the screen is painted once per animation frame with the newest
+// one (a browser drawing in software, or a background tab, paints less often without queueing
+// states behind its paints). The plots take every state and redraw at 10 Hz.
 let lastPlotRedraw = 0;
+let pending = null;
 function onState(s) {
+  const started = performance.now();
+  if (stats.states === 0) performance.mark('puma-first-state');
   stats.states += 1;
   stats.lastState = s;
-  // Ready: the first state shown in a built view (ms since the navigation began).
-  if (stats.readyMs == null && stats.viewReady) stats.readyMs = performance.now();
   const latency = Date.now() - Number(s.published_unix_ns) / 1e6;
   stats.latenciesMs.push(latency);
   if (stats.latenciesMs.length > 500) stats.latenciesMs.shift();
   stats.arrivals.push([Date.now(), latency, s.t_s]);
   if (stats.arrivals.length > 3000) stats.arrivals.shift();
-  if (stats.states % 25 === 0) {
-    const sorted = [...stats.latenciesMs].sort((a, b) => a - b);
+  errorPlot.push(s.t_s, s.q_des_rad.map((q, i) => (q - s.q_rad[i]) * DEG));
+  torquePlot.push(s.t_s, s.tau_nm);
+  if (pending == null) requestAnimationFrame(paint);
+  pending = s;
+  // The page's own cost per state, kept for the benchmark (bench/web_page.sh).
+  stats.handlerMs.push(performance.now() - started);
+  if (stats.handlerMs.length > 3000) stats.handlerMs.shift();
+}
+
+function paint() {
+  const s = pending;
+  pending = null;
+  if (s == null) return;
+  const started = performance.now();
+  // State to screen: from its publication to the paint that shows it.
+  stats.paints.push(Date.now() - Number(s.published_unix_ns) / 1e6);
+  if (stats.paints.length > 3000) stats.paints.shift();
+  if (stats.states % 25 === 0 || stats.paints.length < 25) {
+    const sorted = [...stats.paints.slice(-500)].sort((a, b) => a - b);
     $('latency').textContent = `${sorted[Math.floor(0.99 * (sorted.length - 1))].toFixed(1)} ms`;
   }
   const badge = $('state');
@@ -157,14 +191,13 @@ function onState(s) {
       setBar(`bar-tau-${i}`, s.tau_nm[i], -l.effort, l.effort, s.tau_nm[i].toFixed(1));
     }
   }
-  errorPlot.push(s.t_s, s.q_des_rad.map((q, i) => (q - s.q_rad[i]) * DEG));
-  torquePlot.push(s.t_s, s.tau_nm);
-  const now = performance.now();
-  if (now - lastPlotRedraw > 100) {
+  if (started - lastPlotRedraw > 100) {
     errorPlot.redraw();
     torquePlot.redraw();
-    lastPlotRedraw = now;
+    lastPlotRedraw = started;
   }
+  stats.paintMs.push(performance.now() - started);
+  if (stats.paintMs.length > 3000) stats.paintMs.shift();
 }
 
 function onEvent(e) {

@@ -33,9 +33,12 @@ function tagTexture() {
 export class View3d {
   constructor(container, urdfText, sceneObjects) {
     this.container = container;
-    this.renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
+    this.renderer = new THREE.WebGLRenderer({ antialias: false, preserveDrawingBuffer: true });
     this.renderer.setPixelRatio(window.devicePixelRatio || 1);
     this.renderer.setClearColor(0xf7f7f5);
+    const gl = this.renderer.getContext();
+    const info = gl.getExtension('WEBGL_debug_renderer_info');
+    this.rendererName = info ? gl.getParameter(info.UNMASKED_RENDERER_WEBGL) : gl.getParameter(gl.RENDERER);
     container.appendChild(this.renderer.domElement);
     this.scene = new THREE.Scene();
     this.camera = new THREE.PerspectiveCamera(45, 1, 0.02, 20);
@@ -55,7 +58,9 @@ export class View3d {
     this.scene.add(this.world);
     const loader = new URDFLoader();
     this.robot = loader.parse(urdfText);
-    this.ghost = loader.parse(urdfText);
+    // The ghost is a copy of the parsed robot (its own joints, its own materials below), not a
+    // second parse: the page is ready sooner.
+    this.ghost = this.robot.clone();
     ghostly(this.ghost);
     this.world.add(this.robot);
     this.world.add(this.ghost);
@@ -68,12 +73,21 @@ export class View3d {
     this.resize();
     this.dirty = true;
     this.shown = null;
+    // Each frame's time on the page's thread, kept for the benchmark.
+    this.frameMs = [];
+    this.onFirstPose = null;
     // At most 30 frames a second, and none while nothing moves: the view costs nothing with
     // the arm at rest.
     let last = 0;
     const loop = (now) => {
       if (this.dirty && now - last >= 33) {
+        const started = performance.now();
         this.renderer.render(this.scene, this.camera);
+        this.frameMs.push(performance.now() - started);
+        if (this.frameMs.length === 1) performance.mark('puma-first-frame');
+        // The first frame showing the arm's measured pose: the page is ready.
+        if (this.shown && this.onFirstPose) { this.onFirstPose(performance.now()); this.onFirstPose = null; }
+        if (this.frameMs.length > 3000) this.frameMs.shift();
         this.dirty = false;
         last = now;
       }
