@@ -1,0 +1,23 @@
+//! # puma-mesa: the Mesa 7I97T card at the protocol level
+//!
+//! A lab retrofitting a PUMA 560 today buys a Mesa Ethernet card with hostmot2 firmware, as
+//! LinuxCNC retrofits do: the 7I97T has the six encoders with index, six analog outputs with
+//! enables, isolated inputs, solid-state outputs and a hardware watchdog an arm needs, over
+//! plain UDP; a 7I73 smart-serial remote on its RS-422 port reads the potentiometers. This
+//! crate is what the driver and its protocol-level emulator share:
+//!
+//! * [`lbp16`]: the LBP16 protocol: command words, batched datagrams, the reply's layout;
+//! * [`hostmot2`]: the firmware's fixed addresses, function tags, module versions and register
+//!   bits;
+//! * [`idrom`]: discovery: the IDROM's header, module and pin descriptors, checked against
+//!   what the arm needs, giving every register address the driver uses.
+//!
+//! Every constant cites LinuxCNC's hostmot2 driver or Mesa's firmware sources by file and line;
+//! `docs/mesa-hostmot2-sources.md` quotes them. The code follows those sources and has run
+//! against this project's emulator, not against a physical card.
+
+#![deny(missing_docs)]
+
+pub mod hostmot2;
+pub mod idrom;
+pub mod lbp16;
