@@ -10,7 +10,8 @@
 //! * [`hostmot2`]: the firmware's fixed addresses, function tags, module versions and register
 //!   bits;
 //! * [`idrom`]: discovery: the IDROM's header, module and pin descriptors, checked against
-//!   what the arm needs, giving every register address the driver uses.
+//!   what the arm needs, giving every register address the driver uses;
+//! * [`wiring`]: the lab's wiring file: which channel each of the arm's signals is on.
 //!
 //! Every constant cites LinuxCNC's hostmot2 driver or Mesa's firmware sources by file and line;
 //! `docs/mesa-hostmot2-sources.md` quotes them. The code follows those sources and has run
@@ -21,3 +22,4 @@
 pub mod hostmot2;
 pub mod idrom;
 pub mod lbp16;
+pub mod wiring;
