@@ -153,6 +153,24 @@ impl Conversion {
         code as f64 / self.dac_codes_per_volt * self.transconductance_a_per_v[joint]
     }
 
+    /// The DAC's output voltage (V) for a code.
+    #[inline]
+    pub fn dac_to_volts(&self, code: i16) -> f64 {
+        code as f64 / self.dac_codes_per_volt
+    }
+
+    /// The DAC code nearest to a voltage, clamped to the DAC's range (what an amplifier input
+    /// driven by another converter amounts to in this DAC's codes).
+    #[inline]
+    pub fn volts_to_dac(&self, volts: f64) -> i16 {
+        let code = if volts.is_finite() {
+            (volts * self.dac_codes_per_volt).round()
+        } else {
+            0.0
+        };
+        code.clamp(self.dac_min_code as f64, self.dac_max_code as f64) as i16
+    }
+
     /// Potentiometer voltage (V) of an ADC code (centre of the code's interval).
     #[inline]
     pub fn adc_to_volts(&self, code: u16) -> f64 {
@@ -213,6 +231,20 @@ mod tests {
         assert!(c.counts_per_joint_rad[0] < 0.0 && c.counts_per_joint_rad[2] < 0.0);
         // Index spacing of joint 2: 3.339 deg.
         assert!((c.index_spacing_rad[1].to_degrees() - 3.339).abs() < 1e-3);
+    }
+
+    #[test]
+    fn dac_volts_are_the_bipolar_12_bit_range() {
+        // The constants file: 12 bits over +-10 V: 204.8 codes per volt.
+        let c = Conversion::new(&IoConfig::puma560());
+        assert_eq!(c.dac_to_volts(-2048), -10.0);
+        assert_eq!(c.dac_to_volts(1024), 5.0);
+        for code in [-2048i16, -1, 0, 1, 777, 2047] {
+            assert_eq!(c.volts_to_dac(c.dac_to_volts(code)), code);
+        }
+        assert_eq!(c.volts_to_dac(11.0), 2047);
+        assert_eq!(c.volts_to_dac(-11.0), -2048);
+        assert_eq!(c.volts_to_dac(f64::NAN), 0);
     }
 
     #[test]

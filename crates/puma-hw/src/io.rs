@@ -70,6 +70,28 @@ pub enum IoError {
     /// The card reported an error.
     #[error("I/O card error: {0}")]
     Device(String),
+    /// Packets to or from the card lost on too many consecutive ticks.
+    #[error(
+        "I/O link lost: {consecutive} consecutive ticks without the card's answer (limit {limit})"
+    )]
+    LinkLost {
+        /// Consecutive ticks lost.
+        consecutive: u32,
+        /// Ticks allowed.
+        limit: u32,
+    },
+    /// The card's own hardware watchdog has bitten: it dropped every enable by itself (the
+    /// loop stalled or its packets stopped). Cleared only by [`ArmIo::reset_fault`].
+    #[error("the card's hardware watchdog has bitten: enables dropped by the card")]
+    WatchdogBitten,
+    /// An encoder input reported an error of its own (a quadrature sequence error).
+    #[error("joint {joint}: encoder {detail}")]
+    Encoder {
+        /// Joint number, 1 to 6.
+        joint: usize,
+        /// What the card reported.
+        detail: &'static str,
+    },
 }
 
 /// The arm at the I/O level. Reading all inputs and writing all outputs are one call each per
@@ -79,6 +101,12 @@ pub trait ArmIo {
     fn read_inputs(&mut self) -> Result<RawInputs, IoError>;
     /// Writes all outputs.
     fn write_outputs(&mut self, outputs: &RawOutputs) -> Result<(), IoError>;
+    /// Clears a fault the card latched by itself (a bitten hardware watchdog) and sets its
+    /// outputs up again, safe. Called by the supervisor's reset only, with the arm at rest and
+    /// the safe outputs written; a card without such faults has nothing to do.
+    fn reset_fault(&mut self) -> Result<(), IoError> {
+        Ok(())
+    }
 }
 
 /// The time base a control loop runs on: the wall clock for a real arm, the simulation's own

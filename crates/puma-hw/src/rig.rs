@@ -45,6 +45,10 @@ impl<A: ArmIo, S: WrenchSensor> ArmIo for WithWrenchSensor<A, S> {
     fn write_outputs(&mut self, outputs: &RawOutputs) -> Result<(), IoError> {
         self.arm.write_outputs(outputs)
     }
+
+    fn reset_fault(&mut self) -> Result<(), IoError> {
+        self.arm.reset_fault()
+    }
 }
 
 impl<A: CycleClock, S> CycleClock for WithWrenchSensor<A, S> {

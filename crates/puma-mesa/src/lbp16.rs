@@ -338,6 +338,13 @@ impl Datagram {
         self.reply_len
     }
 
+    /// Overwrites bytes already appended: a counter that changes every tick in a datagram
+    /// built once. `at..at + bytes.len()` must lie within the datagram.
+    pub fn patch(&mut self, at: usize, bytes: &[u8]) {
+        assert!(at + bytes.len() <= self.len, "patch beyond the datagram");
+        self.buf[at..at + bytes.len()].copy_from_slice(bytes);
+    }
+
     /// Appends a read; returns where its data will be in the reply.
     pub fn read(&mut self, command: Command, address: u16) -> Result<ReadSlot, Lbp16Error> {
         debug_assert!(!command.write);

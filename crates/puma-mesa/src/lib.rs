@@ -11,6 +11,8 @@
 //!   bits;
 //! * [`idrom`]: discovery: the IDROM's header, module and pin descriptors, checked against
 //!   what the arm needs, giving every register address the driver uses;
+//! * [`pwm`]: the analog outputs: volts <-> PWM value words in offset mode;
+//! * [`driver`]: [`driver::MesaArm`], the card behind `puma-hw`'s `ArmIo`;
 //! * [`wiring`]: the lab's wiring file: which channel each of the arm's signals is on.
 //!
 //! Every constant cites LinuxCNC's hostmot2 driver or Mesa's firmware sources by file and line;
@@ -19,7 +21,9 @@
 
 #![deny(missing_docs)]
 
+pub mod driver;
 pub mod hostmot2;
 pub mod idrom;
 pub mod lbp16;
+pub mod pwm;
 pub mod wiring;
