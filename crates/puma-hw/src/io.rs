@@ -31,6 +31,10 @@ pub struct RawInputs {
     pub wrench: Option<crate::wrench::RawWrench>,
     /// The wrist sensor is fitted but its device reported an error on this read.
     pub wrench_device_error: bool,
+    /// The card's own hardware watchdog has bitten (the loop stalled or its packets stopped):
+    /// the card has dropped every enable by itself and keeps them off until
+    /// [`ArmIo::reset_fault`]. Always false for a card without one.
+    pub card_watchdog_bitten: bool,
 }
 
 /// Everything written to the cards, in one call per servo tick.
@@ -80,10 +84,6 @@ pub enum IoError {
         /// Ticks allowed.
         limit: u32,
     },
-    /// The card's own hardware watchdog has bitten: it dropped every enable by itself (the
-    /// loop stalled or its packets stopped). Cleared only by [`ArmIo::reset_fault`].
-    #[error("the card's hardware watchdog has bitten: enables dropped by the card")]
-    WatchdogBitten,
     /// An encoder input reported an error of its own (a quadrature sequence error).
     #[error("joint {joint}: encoder {detail}")]
     Encoder {
@@ -101,7 +101,7 @@ pub trait ArmIo {
     fn read_inputs(&mut self) -> Result<RawInputs, IoError>;
     /// Writes all outputs.
     fn write_outputs(&mut self, outputs: &RawOutputs) -> Result<(), IoError>;
-    /// Clears a fault the card latched by itself (a bitten hardware watchdog) and sets its
+    /// Clears a fault the card latched by itself ([`RawInputs::card_watchdog_bitten`]) and sets its
     /// outputs up again, safe. Called by the supervisor's reset only, with the arm at rest and
     /// the safe outputs written; a card without such faults has nothing to do.
     fn reset_fault(&mut self) -> Result<(), IoError> {
@@ -125,6 +125,56 @@ pub trait CycleClock {
     /// Whether the arm waits for the loop (a simulation advanced tick by tick): then a late
     /// tick is no hazard to the arm, deadlines are not skipped and the watchdog does not apply.
     /// A real arm goes on moving whatever the loop does: `false`.
+    fn plant_waits_for_loop(&self) -> bool {
+        false
+    }
+}
+
+/// The wall clock as a [`CycleClock`], for a real arm: time since `origin`, deadlines slept to
+/// (the last [`SPIN_MARGIN`] spun). A driver stamps its inputs with [`WallClock::now_ns`] of
+/// the same clock, so that the loop's periods are the card's.
+#[derive(Debug, Clone, Copy)]
+pub struct WallClock {
+    origin: std::time::Instant,
+    last_deadline_ns: u64,
+}
+
+impl WallClock {
+    /// A clock whose zero is now.
+    pub fn new() -> Self {
+        Self {
+            origin: std::time::Instant::now(),
+            last_deadline_ns: 0,
+        }
+    }
+}
+
+impl Default for WallClock {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl CycleClock for WallClock {
+    fn now_ns(&self) -> u64 {
+        self.origin.elapsed().as_nanos() as u64
+    }
+
+    fn wait_until(&mut self, deadline_ns: u64) {
+        let period_ns = deadline_ns.saturating_sub(self.last_deadline_ns);
+        self.last_deadline_ns = deadline_ns;
+        // Spin at most a fifth of the period (150 us at 1 kHz).
+        let spin = SPIN_MARGIN.min(std::time::Duration::from_nanos(period_ns / 5));
+        sleep_until(
+            self.origin + std::time::Duration::from_nanos(deadline_ns),
+            spin,
+        );
+    }
+
+    fn wall_instant(&self, deadline_ns: u64) -> Option<std::time::Instant> {
+        Some(self.origin + std::time::Duration::from_nanos(deadline_ns))
+    }
+
     fn plant_waits_for_loop(&self) -> bool {
         false
     }
@@ -208,6 +258,16 @@ fn sleep_absolute(wake: std::time::Instant) {
 mod tests {
     use super::*;
     use std::time::{Duration, Instant};
+
+    #[test]
+    fn the_wall_clock_waits_for_its_deadlines() {
+        let mut clock = WallClock::new();
+        let start = clock.now_ns();
+        clock.wait_until(start + 2_000_000);
+        assert!(clock.now_ns() >= start + 2_000_000);
+        assert!(!clock.plant_waits_for_loop());
+        assert!(clock.wall_instant(5).is_some());
+    }
 
     #[test]
     fn sleep_until_never_returns_before_the_deadline() {

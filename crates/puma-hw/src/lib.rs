@@ -45,7 +45,7 @@ pub use checks::{PositionOverflowTest, VelocityTest};
 pub use config::{ConfigError, IoConfig, JointIoConfig};
 pub use convert::{Conversion, DacCommand};
 pub use encoder::{CounterExtender, EncoderBank};
-pub use io::{sleep_until, ArmIo, CycleClock, IoError, RawInputs, RawOutputs, N_JOINTS};
+pub use io::{sleep_until, ArmIo, CycleClock, IoError, RawInputs, RawOutputs, WallClock, N_JOINTS};
 pub use state::{JointState, VelocityFilter};
 pub use wrench::{
     RawWrench, WrenchConfigError, WrenchSensor, WrenchSensorConfig, WRENCH_AXES, WRENCH_AXIS_NAMES,

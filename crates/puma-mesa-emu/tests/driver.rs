@@ -170,10 +170,13 @@ fn the_card_watchdog_bites_when_the_loop_stalls_and_only_a_reset_clears_it() {
         !s.arm_outputs.amplifiers_enabled && !s.arm_outputs.brakes_released,
         "the card dropped the enables: {s:?}"
     );
-    // Every read says so until the reset; writes change nothing at the pins.
-    assert_eq!(driver.read_inputs(), Err(IoError::WatchdogBitten));
+    // Every read says so until the reset (the inputs themselves still read); writes change
+    // nothing at the pins.
+    assert!(driver.read_inputs().unwrap().card_watchdog_bitten);
     driver.write_outputs(&on).unwrap();
-    assert_eq!(driver.read_inputs(), Err(IoError::WatchdogBitten));
+    let inputs = driver.read_inputs().unwrap();
+    assert!(inputs.card_watchdog_bitten && inputs.arm_power_on);
+    std::thread::sleep(Duration::from_millis(5));
     assert!(!emulator.status().arm_outputs.amplifiers_enabled);
     driver.reset_fault().unwrap();
     for r in run(&mut driver, &on, 0.05) {

@@ -169,6 +169,26 @@ pub enum FaultReason {
     /// The I/O card failed.
     #[error("I/O failure")]
     IoFailure,
+    /// Packets to or from the card lost on too many consecutive ticks.
+    #[error(
+        "I/O link lost: {consecutive} consecutive ticks without the card's answer (limit {limit})"
+    )]
+    IoLinkLost {
+        /// Consecutive ticks lost.
+        consecutive: u32,
+        /// Ticks allowed (the wiring file's `lost_packets_fault`).
+        limit: u32,
+    },
+    /// The card's own hardware watchdog has bitten: it dropped the enables by itself.
+    #[error("the card's hardware watchdog has bitten (the loop stalled or its packets stopped)")]
+    CardWatchdog,
+    /// An encoder input reported a signal error of its own: a quadrature sequence the card could
+    /// not decode (a lost edge, noise on the lines).
+    #[error("joint {joint}: encoder signal error (quadrature sequence the card could not decode)")]
+    EncoderSignal {
+        /// Joint number, 1 to 6.
+        joint: usize,
+    },
     /// The contact wrench (the wrist sensor's reading, tared, less the tool's weight) beyond its
     /// limit on one axis.
     #[error("excess force: {axis} = {value:.2} beyond {limit:.2} ({unit})", unit = axis.unit())]
@@ -286,7 +306,10 @@ impl FaultReason {
             | EncoderPotMismatch { .. }
             | NonFiniteTorque { .. }
             | StopTimeout { .. }
-            | IoFailure => Reaction::Immediate,
+            | IoFailure
+            | IoLinkLost { .. }
+            | CardWatchdog
+            | EncoderSignal { .. } => Reaction::Immediate,
             PotOpenCircuit { .. }
             | SoftLimit { .. }
             | Overspeed { .. }
@@ -327,11 +350,14 @@ impl FaultReason {
             ExcessForce { .. } => "excess-force",
             WrenchSaturated { .. } => "wrench-saturated",
             WrenchStale { .. } => "wrench-stale",
+            IoLinkLost { .. } => "io-link-lost",
+            CardWatchdog => "card-watchdog",
+            EncoderSignal { .. } => "encoder-signal",
         }
     }
 
     /// Every reason's name, in the order of [`FaultReason::code`].
-    pub const NAMES: [&'static str; 21] = [
+    pub const NAMES: [&'static str; 24] = [
         "emergency-stop",
         "arm-power-lost",
         "amplifier-fault",
@@ -353,6 +379,9 @@ impl FaultReason {
         "excess-force",
         "wrench-saturated",
         "wrench-stale",
+        "io-link-lost",
+        "card-watchdog",
+        "encoder-signal",
     ];
 
     /// A small number per reason (its index in [`FaultReason::NAMES`]), for sets of reasons.
@@ -380,6 +409,9 @@ impl FaultReason {
             ExcessForce { .. } => 18,
             WrenchSaturated { .. } => 19,
             WrenchStale { .. } => 20,
+            IoLinkLost { .. } => 21,
+            CardWatchdog => 22,
+            EncoderSignal { .. } => 23,
         }
     }
 
@@ -399,12 +431,15 @@ impl FaultReason {
             | SetpointJerk { joint, .. }
             | TorqueSaturation { joint, .. }
             | Collision { joint, .. }
+            | EncoderSignal { joint, .. }
             | NonFiniteTorque { joint } => Some(joint),
             EmergencyStop
             | ArmPowerLost
             | Watchdog { .. }
             | StopTimeout { .. }
             | IoFailure
+            | IoLinkLost { .. }
+            | CardWatchdog
             | ExcessForce { .. }
             | WrenchSaturated { .. }
             | WrenchStale { .. } => None,
@@ -420,6 +455,9 @@ impl FaultReason {
                 | FaultReason::EncoderStuck { .. }
                 | FaultReason::EncoderPotMismatch { .. }
                 | FaultReason::IoFailure
+                | FaultReason::IoLinkLost { .. }
+                | FaultReason::CardWatchdog
+                | FaultReason::EncoderSignal { .. }
         )
     }
 }
@@ -774,6 +812,12 @@ mod tests {
                 since_sample_s: 0.006,
                 limit_s: 0.005,
             },
+            FaultReason::IoLinkLost {
+                consecutive: 3,
+                limit: 3,
+            },
+            FaultReason::CardWatchdog,
+            FaultReason::EncoderSignal { joint: 2 },
         ];
         assert_eq!(samples.len(), FaultReason::NAMES.len());
         assert_eq!(

@@ -11,6 +11,7 @@
 //! | 1 | `emergency-stop` | e-stop input line | immediate, state emergency-stop |
 //! | 2 | `arm-power-lost` | arm power input line | immediate |
 //! | 3 | `amplifier-fault` | amplifier fault lines | immediate |
+//! | 3a | `card-watchdog` | the I/O card's own hardware watchdog has bitten (the card dropped the enables itself) | immediate, calibration lost; the reset re-arms the card |
 //! | 4 | `encoder-jump` | counter change beyond the joint's maximum speed | immediate, calibration lost |
 //! | 5 | `encoder-stuck` | count unchanged while the potentiometer moves 1.5 deg | immediate, calibration lost |
 //! | 6 | `encoder-pot-mismatch` | encoder and potentiometer differ by more than 4 deg | immediate, calibration lost |
@@ -28,7 +29,9 @@
 //! | 15c | `wrench-stale` | no new wrist-sensor sample for 5 ms while the motion is force-controlled or guarded | controlled stop |
 //! | 16 | `non-finite-torque` | controller output NaN or infinite | immediate |
 //! | 17 | `torque-saturation` | requested torque beyond the actuator limit for 0.25 s | controlled stop; immediate during a stop |
-//! | - | `io-failure` | the card does not answer (found by the loop, before any check) | immediate |
+//! | - | `io-failure` | the card does not answer (found by the loop, before any check) | immediate, calibration lost |
+//! | - | `io-link-lost` | the card's packets lost on too many consecutive ticks (the driver's count) | immediate, calibration lost |
+//! | - | `encoder-signal` | an encoder input's own error (a quadrature sequence the card could not decode) | immediate, calibration lost |
 //!
 //! The collision check (13) subtracts the joint torques the measured contact explains
 //! (`J^T w` at the tool centre point, filtered as the observer's residual is), so pressing on
@@ -290,6 +293,10 @@ impl Supervisor {
             if fault {
                 found.push(FaultReason::AmplifierFault { joint: i + 1 });
             }
+        }
+        // 3a: the card's own watchdog (it has already dropped the enables).
+        if o.inputs.card_watchdog_bitten {
+            found.push(FaultReason::CardWatchdog);
         }
         if !driving {
             return found;

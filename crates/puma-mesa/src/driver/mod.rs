@@ -6,8 +6,9 @@
 //! relays, index re-arms, the watchdog's pet, the 7I73's next transfer) unanswered. Lost
 //! packets are counted; [`CardSettings::lost_packets_fault`] consecutive lost ticks are
 //! [`IoError::LinkLost`]. The card's own watchdog is the second safety layer: if the loop stops
-//! petting it, the card drops the enables by itself; the driver reports
-//! [`IoError::WatchdogBitten`] until the supervisor's reset calls [`ArmIo::reset_fault`].
+//! petting it, the card drops the enables by itself; the driver reports it in
+//! [`RawInputs::card_watchdog_bitten`] until the supervisor's reset calls
+//! [`ArmIo::reset_fault`].
 
 pub mod link;
 pub mod remote;
@@ -21,10 +22,12 @@ use crate::lbp16::{Command, Datagram, ElementSize, Lbp16Error, ReadSlot, Space, 
 use crate::pwm;
 use crate::wiring::{CardSettings, Wiring};
 use link::{Link, LinkError, LinkStats, Sequence};
-use puma_hw::{ArmIo, Conversion, IoConfig, IoError, RawInputs, RawOutputs, N_JOINTS};
+use puma_hw::{
+    ArmIo, Conversion, CycleClock, IoConfig, IoError, RawInputs, RawOutputs, WallClock, N_JOINTS,
+};
 use remote::{AnalogInput, Remote, RemoteError, INTERFACE_REGISTERS};
 use std::net::{SocketAddr, SocketAddrV4};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 use thiserror::Error;
 
 /// Why the driver could not start.
@@ -90,7 +93,7 @@ pub struct MesaArm {
     read: Datagram,
     slots: ReadSlots,
     write: Datagram,
-    started: Instant,
+    clock: WallClock,
     last: RawInputs,
     /// Index latched since the loop last cleared it, and the count there.
     latched: [Option<u32>; N_JOINTS],
@@ -177,7 +180,7 @@ impl MesaArm {
             read,
             slots,
             write: Datagram::new(),
-            started: Instant::now(),
+            clock: WallClock::new(),
             last: RawInputs::default(),
             latched: [None; N_JOINTS],
             // The set-up armed every latch.
@@ -236,12 +239,13 @@ impl MesaArm {
     fn decode(&mut self, reply: &[u8], trust_latches: bool) -> Result<RawInputs, IoError> {
         let s = self.slots;
         let word = |slot: ReadSlot, i: usize| slot.u32_at(reply, i).unwrap_or(0);
-        if word(s.watchdog, 0) & watchdog::STATUS_BITTEN != 0 {
-            self.bitten = true;
-            return Err(IoError::WatchdogBitten);
-        }
+        // A bitten watchdog: the card still reads its inputs; its outputs are off until the
+        // supervisor's reset (reset_fault).
+        let bitten = word(s.watchdog, 0) & watchdog::STATUS_BITTEN != 0;
+        self.bitten |= bitten;
         let mut inputs = RawInputs {
-            timestamp_ns: self.started.elapsed().as_nanos() as u64,
+            timestamp_ns: self.clock.now_ns(),
+            card_watchdog_bitten: bitten,
             ..RawInputs::default()
         };
         let filtered = word(s.inputs, 0);
@@ -623,5 +627,24 @@ impl ArmIo for MesaArm {
             .map_err(|e| IoError::Device(e.to_string()))?;
         self.bitten = false;
         Ok(())
+    }
+}
+
+/// A real card runs on the wall clock; its inputs are stamped with the same clock.
+impl CycleClock for MesaArm {
+    fn now_ns(&self) -> u64 {
+        self.clock.now_ns()
+    }
+
+    fn wait_until(&mut self, deadline_ns: u64) {
+        self.clock.wait_until(deadline_ns)
+    }
+
+    fn wall_instant(&self, deadline_ns: u64) -> Option<std::time::Instant> {
+        self.clock.wall_instant(deadline_ns)
+    }
+
+    fn plant_waits_for_loop(&self) -> bool {
+        false
     }
 }

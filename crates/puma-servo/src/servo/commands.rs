@@ -169,6 +169,12 @@ impl<A: ArmIo + CycleClock, C: Controller> ServoLoop<A, C> {
                 if !allowed {
                     return self.port.reject(Rejection::CannotReset);
                 }
+                // A fault the card latched itself (its watchdog) is cleared on the card first;
+                // the outputs were safe since the fault. A card that cannot be re-armed keeps
+                // the loop in its fault.
+                if self.arm.reset_fault().is_err() {
+                    return self.port.reject(Rejection::CannotReset);
+                }
                 self.aftermath.close_for_reset();
                 if self.calibration_trusted && self.measurement.calibrated() {
                     if let Some(inputs) = inputs {

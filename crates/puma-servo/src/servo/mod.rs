@@ -16,7 +16,7 @@ use std::time::Instant;
 use puma_control::{AnyController, ContactInput, ControlInput, Controller, ForceTarget};
 use puma_hw::{
     ArmIo, CalibrationError, CalibrationOptions, CalibrationReport, CalibrationStep, Calibrator,
-    Conversion, CycleClock, IoConfig, RawInputs, RawOutputs, N_JOINTS,
+    Conversion, CycleClock, IoConfig, IoError, RawInputs, RawOutputs, N_JOINTS,
 };
 use puma_model::{JointVector, Model};
 use serde::Serialize;
@@ -409,15 +409,21 @@ impl<A: ArmIo + CycleClock, C: Controller> ServoLoop<A, C> {
     pub(crate) fn tick(&mut self) {
         let tick_start = Instant::now();
         let (lateness_us, _) = self.clock.start_tick(&self.arm, tick_start);
-        let inputs = match self.arm.read_inputs() {
+        let mut inputs = match self.arm.read_inputs() {
             Ok(inputs) => inputs,
-            Err(_) => return self.io_failure(tick_start, lateness_us),
+            Err(e) => return self.io_failure(&e, tick_start, lateness_us),
         };
         let dt = self.clock.measure_period(inputs.timestamp_ns);
         let now = inputs.timestamp_ns as f64 * 1e-9;
 
         while let Ok(command) = self.port.commands.pop() {
+            let reset = matches!(command, Command::Reset);
             self.handle_command(command, Some(&inputs));
+            if reset && !self.state.is_fault() {
+                // The reset re-armed the card (ArmIo::reset_fault): this tick's reading of its
+                // watchdog predates it.
+                inputs.card_watchdog_bitten = false;
+            }
         }
 
         let encoder_fault = self.measurement.update(&inputs, dt);
@@ -591,12 +597,20 @@ impl<A: ArmIo + CycleClock, C: Controller> ServoLoop<A, C> {
     }
 
     /// The card did not answer: amplifiers off and brakes on (as far as the card still
-    /// listens), the fault recorded and the tick logged with the last measurement.
-    fn io_failure(&mut self, tick_start: Instant, lateness_us: f64) {
+    /// listens), the fault recorded (named after the driver's error) and the tick logged with
+    /// the last measurement.
+    fn io_failure(&mut self, error: &IoError, tick_start: Instant, lateness_us: f64) {
         let now = self.clock.now_s();
-        self.enter_fault(FaultReason::IoFailure, now);
+        let reason = match *error {
+            IoError::LinkLost { consecutive, limit } => {
+                FaultReason::IoLinkLost { consecutive, limit }
+            }
+            IoError::Encoder { joint, .. } => FaultReason::EncoderSignal { joint },
+            IoError::Timeout { .. } | IoError::Device(_) => FaultReason::IoFailure,
+        };
+        self.enter_fault(reason, now);
         self.violations = ViolationSet::EMPTY;
-        self.violations.insert(&FaultReason::IoFailure);
+        self.violations.insert(&reason);
         self.actuation.tau = JointVector::zeros();
         self.actuation.dac = [0; N_JOINTS];
         let _ = self.arm.write_outputs(&RawOutputs::SAFE);

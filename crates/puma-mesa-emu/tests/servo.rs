@@ -1,0 +1,147 @@
+//! The servo loop and its supervisor on the real driver, through the emulated card over UDP, on
+//! the wall clock: the power-on calibration from the 7I73's pots and the encoders' index
+//! latches, holding, then the faults only a card has: its packets lost (`io-link-lost`), its
+//! watchdog biting a stalled loop (`card-watchdog`), and the reset that re-arms it.
+
+use puma_control::AnyController;
+use puma_hw::{CalibrationOptions, IoConfig};
+use puma_mesa::driver::MesaArm;
+use puma_mesa::wiring::Wiring;
+use puma_mesa_emu::{Emulator, LinkFaults};
+use puma_model::Model;
+use puma_servo::{Command, FaultReason, ServoConfig, ServoLoop, ServoState};
+use puma_sim::{SimOptions, SimulatedArm};
+use std::time::{Duration, Instant};
+
+/// The sample wiring; a watchdog and a reply timeout that a shared test machine's stalls do not
+/// reach (behaviour is tested here, timing in the benchmark).
+fn wiring() -> Wiring {
+    let mut w = Wiring::sample();
+    w.card.watchdog_timeout_ms = 150.0;
+    w.card.reply_timeout_us = 20_000;
+    w
+}
+
+fn calibrated() -> (Emulator, ServoLoop<MesaArm>) {
+    let arm = SimulatedArm::new(SimOptions {
+        seed: 11,
+        ..SimOptions::default()
+    });
+    let emulator = Emulator::start(
+        "127.0.0.1:0".parse().unwrap(),
+        arm,
+        wiring(),
+        LinkFaults::default(),
+    )
+    .unwrap();
+    let driver = MesaArm::connect(emulator.address(), wiring(), &IoConfig::puma560()).unwrap();
+    let mut servo = ServoLoop::new(
+        driver,
+        Model::puma560(),
+        &IoConfig::puma560(),
+        AnyController::by_name("pd-gravity").unwrap(),
+        ServoConfig::default(),
+    )
+    .unwrap();
+    let report = servo.calibrate(CalibrationOptions::default()).unwrap();
+    assert_eq!(servo.state(), ServoState::Holding, "{report:?}");
+    (emulator, servo)
+}
+
+/// The measured angles agree with the arm's truth behind the card.
+fn assert_tracks_truth(servo: &ServoLoop<MesaArm>, emulator: &Emulator) {
+    let q = servo.status().q;
+    let truth = emulator.status().true_q_rad;
+    for j in 0..6 {
+        // An encoder count is under 0.1 mrad on every joint.
+        assert!(
+            (q[j] - truth[j]).abs() < 2e-3,
+            "joint {}: measured {} rad, true {} rad",
+            j + 1,
+            q[j],
+            truth[j]
+        );
+    }
+}
+
+fn fault_of(servo: &ServoLoop<MesaArm>) -> FaultReason {
+    servo.last_fault().expect("a fault").reason
+}
+
+#[test]
+fn the_loop_calibrates_through_the_card_and_a_lost_link_is_a_named_fault() {
+    let (emulator, mut servo) = calibrated();
+    servo.run_for(0.3);
+    assert_eq!(servo.state(), ServoState::Holding);
+    assert_tracks_truth(&servo, &emulator);
+    assert!(
+        emulator.status().arm_outputs.amplifiers_enabled,
+        "holding: the amplifiers on through the card"
+    );
+    // Every packet to the card lost from now on.
+    emulator.set_link_faults(LinkFaults {
+        drop_request_every: Some(1),
+        ..LinkFaults::default()
+    });
+    servo.run_for(0.3);
+    assert!(servo.state().is_fault(), "{:?}", servo.state());
+    assert_eq!(
+        fault_of(&servo),
+        FaultReason::IoLinkLost {
+            consecutive: 3,
+            limit: 3
+        }
+    );
+    assert_eq!(
+        fault_of(&servo).to_string(),
+        "I/O link lost: 3 consecutive ticks without the card's answer (limit 3)"
+    );
+    // The link back: the card's watchdog has bitten meanwhile (no pets reached it), the reset
+    // re-arms it; the calibration is lost with the link (the counters were not watched).
+    emulator.set_link_faults(LinkFaults::default());
+    std::thread::sleep(Duration::from_millis(300));
+    assert!(emulator.status().pins.watchdog_bitten);
+    let mut handle = servo.take_handle().unwrap();
+    handle.send(Command::Reset).ok().unwrap();
+    servo.run_for(0.1);
+    assert_eq!(servo.state(), ServoState::PoweredOff);
+    assert!(
+        !emulator.status().pins.watchdog_bitten,
+        "the reset re-armed the card"
+    );
+    servo.calibrate(CalibrationOptions::default()).unwrap();
+    assert_eq!(servo.state(), ServoState::Holding);
+    assert_tracks_truth(&servo, &emulator);
+}
+
+#[test]
+fn a_stalled_loop_is_caught_by_the_card_watchdog_and_the_reset_re_arms_it() {
+    let (emulator, mut servo) = calibrated();
+    servo.run_for(0.2);
+    assert!(emulator.status().arm_outputs.amplifiers_enabled);
+    // The loop's thread stops for twice the card's timeout: the card drops the enables alone.
+    let stalled = Instant::now();
+    std::thread::sleep(Duration::from_millis(300));
+    let s = emulator.status();
+    assert!(
+        s.pins.watchdog_bitten
+            && !s.arm_outputs.amplifiers_enabled
+            && !s.arm_outputs.brakes_released,
+        "{s:?}"
+    );
+    assert!(stalled.elapsed() >= Duration::from_millis(300));
+    servo.run_for(0.05);
+    assert!(servo.state().is_fault());
+    assert_eq!(fault_of(&servo), FaultReason::CardWatchdog);
+    // Commands other than a reset do not move it.
+    let mut handle = servo.take_handle().unwrap();
+    handle.send(Command::Reset).ok().unwrap();
+    servo.run_for(0.1);
+    assert_eq!(
+        servo.state(),
+        ServoState::PoweredOff,
+        "calibration lost with the watchdog"
+    );
+    assert!(!emulator.status().pins.watchdog_bitten);
+    assert_eq!(emulator.status().bites, 1);
+}
