@@ -1,14 +1,16 @@
-//! `puma hold`, `puma jog` and `puma servo-stats`: the servo loop on the simulated arm, from
-//! power-on (calibration first), enough to drive and inspect the loop by hand.
+//! `puma hold`, `puma jog` and `puma servo-stats`: the servo loop on the arm `--io` names (the
+//! simulated arm by default, a Mesa 7I97T card or its emulator), from power-on (calibration
+//! first), enough to drive and inspect the loop by hand.
 
 use std::path::PathBuf;
 
 use anyhow::{bail, Context};
 use puma_control::AnyController;
+use puma_experiment::arm::{Arm, IoSelection};
 use puma_hw::CalibrationOptions;
 use puma_model::{ArmParams, JointVector, Model, Pose};
 use puma_servo::{Command, FaultRecord, LogFiles, LogSummary, ServoConfig, ServoLoop, ServoState};
-use puma_sim::{FaultSpec, Pacing, SimOptions, SimulatedArm};
+use puma_sim::{FaultSpec, Pacing, SimOptions};
 use puma_traj::JointMove;
 use serde_json::json;
 
@@ -17,6 +19,12 @@ use puma_experiment::setup as arm_setup;
 /// Options every command that moves the arm takes.
 #[derive(Debug, Clone, clap::Args)]
 pub struct ArmArgs {
+    /// The arm: `sim` (the simulated arm), `mesa:ADDRESS[,wiring=FILE]` (a Mesa 7I97T card at
+    /// that IP address, wired as the file says; the sample wiring without one) or
+    /// `mesa-emulator[,wiring=FILE]` (the card emulated on loopback with the simulated arm
+    /// behind it: the real driver over UDP).
+    #[arg(long, default_value = "sim", value_parser = parse_io)]
+    pub io: IoSelection,
     /// Seed of the simulated arm's power-on state.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -60,24 +68,37 @@ pub struct ArmArgs {
 pub const REALTIME_PRIORITY: i32 = 80;
 
 /// A calibrated loop of `model` on the simulated arm `plant`.
-fn start(
-    model: &Model,
-    plant: &ArmParams,
-    args: &ArmArgs,
-) -> anyhow::Result<ServoLoop<SimulatedArm>> {
+fn start(model: &Model, plant: &ArmParams, args: &ArmArgs) -> anyhow::Result<ServoLoop<Arm>> {
     if !(args.rate.is_finite() && (50.0..=20_000.0).contains(&args.rate)) {
         bail!("--rate {}: must be between 50 and 20000 Hz", args.rate);
     }
     let controller = AnyController::by_name(&args.controller)
         .map_err(|e| anyhow::anyhow!("--controller: {e}"))?;
-    let arm = arm_setup::simulated_arm(
-        plant,
-        SimOptions {
-            seed: args.seed,
-            pacing: plant_pacing(args.realtime, args.wall_clock_plant),
-            faults: args.inject.clone(),
-            ..SimOptions::default()
+    if !args.io.is_simulated() && !args.inject.is_empty() {
+        bail!(
+            "--inject: faults are injected into the simulated arm; --io {:?} has none",
+            args.io
+        );
+    }
+    // Behind the emulator the arm moves in wall time (the emulator advances it).
+    let pacing = match args.io {
+        IoSelection::Sim => plant_pacing(args.realtime, args.wall_clock_plant),
+        _ => Pacing::AsFastAsPossible,
+    };
+    let arm = Arm::open(
+        &args.io,
+        || {
+            arm_setup::simulated_arm(
+                plant,
+                SimOptions {
+                    seed: args.seed,
+                    pacing,
+                    faults: args.inject.clone(),
+                    ..SimOptions::default()
+                },
+            )
         },
+        &arm_setup::loop_io(model)?,
     )?;
     let config = ServoConfig {
         rate_hz: args.rate,
@@ -113,10 +134,10 @@ fn start(
 /// The servo loop on `arm` with `controller` and `config`, not yet calibrated.
 fn new_loop(
     model: &Model,
-    arm: SimulatedArm,
+    arm: Arm,
     controller: AnyController,
     config: ServoConfig,
-) -> anyhow::Result<ServoLoop<SimulatedArm>> {
+) -> anyhow::Result<ServoLoop<Arm>> {
     ServoLoop::new(
         arm,
         model.clone(),
@@ -125,6 +146,25 @@ fn new_loop(
         config,
     )
     .context("starting the servo loop")
+}
+
+/// The card's link, when there is a card: what was lost on the way (the wire's own account of
+/// the run); `null` for the simulated arm.
+fn io_report(arm: &Arm) -> serde_json::Value {
+    match arm.mesa() {
+        Some(m) => json!({
+            "card": "7I97T",
+            "emulated": m.emulator().is_some(),
+            "link": m.driver().link_stats(),
+            "remote_failures": m.driver().remote_failures(),
+            "watchdog_bites": m.emulator().map(|e| e.status().bites),
+        }),
+        None => serde_json::Value::Null,
+    }
+}
+
+fn parse_io(text: &str) -> Result<IoSelection, String> {
+    text.parse()
 }
 
 /// Longest the loop follows the arm after a fault before the run ends regardless (s).
@@ -186,7 +226,7 @@ fn print_fault_record(record: &FaultRecord) {
 
 /// Prints the outcome and returns whether the run ended without a fault.
 fn finish(
-    mut servo: ServoLoop<SimulatedArm>,
+    mut servo: ServoLoop<Arm>,
     args: &ArmArgs,
     extra: serde_json::Value,
 ) -> anyhow::Result<bool> {
@@ -196,7 +236,8 @@ fn finish(
     let state = servo.state();
     let status = servo.status();
     let rate = args.rate;
-    let (_, log, timing) = servo.finish()?;
+    let (arm, log, timing) = servo.finish()?;
+    let io = io_report(&arm);
     let timing = timing.summary(rate);
     let fault = match state {
         ServoState::Fault { reason } => Some(reason),
@@ -214,6 +255,7 @@ fn finish(
             "timing": timing,
             "log": log,
             "last_fault": record,
+            "io": io,
         });
         if let (Some(v), Some(extra)) = (v.as_object_mut(), extra.as_object()) {
             for (k, x) in extra {
@@ -417,7 +459,8 @@ pub fn servo_stats(
     let state = servo.state();
     let rate = args.rate;
     let status = servo.status();
-    let (_, log, timing) = servo.finish()?;
+    let (arm, log, timing) = servo.finish()?;
+    let io = io_report(&arm);
     let t = timing.summary(rate);
     let ok = !matches!(state, ServoState::Fault { .. } | ServoState::EmergencyStop);
     let fault = match state {
@@ -447,6 +490,7 @@ pub fn servo_stats(
                 "log_dropped": log.dropped,
                 "last_fault": record,
                 "log": log,
+                "io": io,
             })
         );
     } else {
@@ -454,7 +498,7 @@ pub fn servo_stats(
             "{} ticks at {} Hz ({}, {}): deadline misses (> 200 us late) {}, lateness p50 {:.1} us, p99 {:.1} us, max {:.1} us; compute p99 {:.1} us, max {:.1} us; state {}",
             t.ticks,
             t.rate_hz,
-            if args.realtime { "wall clock" } else { "simulated time" },
+            if args.realtime || args.io != IoSelection::Sim { "wall clock" } else { "simulated time" },
             status.controller,
             t.deadline_misses,
             t.lateness_p50_us,

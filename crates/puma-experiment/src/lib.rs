@@ -27,6 +27,8 @@
 //!   approach, press, slide and retract on the pad and the hard table, with impedance and
 //!   hybrid control, through the task layer;
 //! * [`plots`]: the figures (PNG and SVG, a bundled font, no system library);
+//! * [`arm`]: which arm a command drives (`--io sim|mesa:ADDRESS|mesa-emulator`): the simulated
+//!   arm, a Mesa 7I97T card, or its emulator with the simulated arm behind it, as one type;
 //! * [`setup`]: the parameter sets by name or file, the loop's I/O constants in a model's
 //!   joint convention, and the simulated arm a parameter set describes;
 //! * [`rig`]: the project's test rigs for any controller: the test motion and the fault
@@ -38,6 +40,7 @@
 
 #![deny(missing_docs)]
 
+pub mod arm;
 pub mod experiment;
 pub mod force;
 pub mod plots;

@@ -149,6 +149,13 @@ impl WallClock {
     }
 }
 
+impl WallClock {
+    /// The time of `instant` on this clock (ns; 0 for instants before its zero).
+    pub fn ns_at(&self, instant: std::time::Instant) -> u64 {
+        instant.saturating_duration_since(self.origin).as_nanos() as u64
+    }
+}
+
 impl Default for WallClock {
     fn default() -> Self {
         Self::new()

@@ -3,6 +3,9 @@
 //! latches, holding, then the faults only a card has: its packets lost (`io-link-lost`), its
 //! watchdog biting a stalled loop (`card-watchdog`), and the reset that re-arms it.
 
+// Per-joint loops index several parallel arrays by joint number.
+#![allow(clippy::needless_range_loop)]
+
 use puma_control::AnyController;
 use puma_hw::{CalibrationOptions, IoConfig};
 use puma_mesa::driver::MesaArm;
@@ -144,4 +147,77 @@ fn a_stalled_loop_is_caught_by_the_card_watchdog_and_the_reset_re_arms_it() {
     );
     assert!(!emulator.status().pins.watchdog_bitten);
     assert_eq!(emulator.status().bites, 1);
+}
+
+/// The same move on a loop: from the calibrated hold, every joint out by `step`, 2 s, then
+/// 0.5 s of hold; returns the final angles and the worst tracking error per joint.
+fn move_and_settle<A: puma_hw::ArmIo + puma_hw::CycleClock>(
+    servo: &mut ServoLoop<A>,
+) -> ([f64; 6], [f64; 6]) {
+    let mut handle = servo.take_handle().unwrap();
+    let from = puma_model::JointVector::from(servo.status().q_des);
+    let to = from + puma_model::JointVector::new(0.5, -0.3, 0.3, 0.4, -0.4, 0.4);
+    handle
+        .send(Command::Move(Box::new(
+            puma_traj::JointMove::with_duration(from, to, 2.0),
+        )))
+        .ok()
+        .unwrap();
+    let mut worst = [0.0f64; 6];
+    for _ in 0..50 {
+        servo.run_for(0.05);
+        let s = servo.status();
+        for j in 0..6 {
+            worst[j] = worst[j].max((s.q_des[j] - s.q[j]).abs());
+        }
+        assert!(
+            !servo.state().is_fault(),
+            "{:?} worst errors {worst:?}",
+            servo.last_fault()
+        );
+    }
+    servo.run_for(0.5);
+    assert_eq!(servo.state(), ServoState::Holding);
+    (servo.status().q, worst)
+}
+
+#[test]
+fn a_move_through_the_card_ends_where_the_simulated_arm_ends() {
+    // The direct simulated arm, the loop in lock step with it.
+    let arm = SimulatedArm::new(SimOptions {
+        seed: 11,
+        ..SimOptions::default()
+    });
+    let mut direct = ServoLoop::new(
+        arm,
+        Model::puma560(),
+        &IoConfig::puma560(),
+        AnyController::by_name("pd-gravity").unwrap(),
+        ServoConfig::default(),
+    )
+    .unwrap();
+    direct.calibrate(CalibrationOptions::default()).unwrap();
+    let (q_direct, worst_direct) = move_and_settle(&mut direct);
+    // The same arm behind the card, the loop on the wall clock.
+    let (emulator, mut servo) = calibrated();
+    let (q_card, worst_card) = move_and_settle(&mut servo);
+    assert_tracks_truth(&servo, &emulator);
+    for j in 0..6 {
+        // Where friction leaves each joint: the same within 0.2 deg; the tracking error within
+        // 0.5 deg of the direct path's (the card adds a network hop and the wall clock's jitter).
+        assert!(
+            (q_card[j] - q_direct[j]).abs() < 0.2f64.to_radians(),
+            "joint {}: through the card {} rad, direct {} rad",
+            j + 1,
+            q_card[j],
+            q_direct[j]
+        );
+        assert!(
+            (worst_card[j] - worst_direct[j]).abs() < 0.5f64.to_radians(),
+            "joint {}: worst error through the card {} rad, direct {} rad",
+            j + 1,
+            worst_card[j],
+            worst_direct[j]
+        );
+    }
 }

@@ -27,6 +27,13 @@ pub(crate) struct TickClock {
     pub last_compute_us: f64,
     /// The last tick's measured period (s), 0 for a tick without inputs.
     pub last_period_s: f64,
+    /// Time stamp of the last new sample (ns): a driver repeats its last sample when the
+    /// card's reply is lost.
+    last_sample_ns: Option<u64>,
+    /// This tick's sample is new.
+    sample_fresh: bool,
+    /// Time between this sample and the previous new one (s).
+    sample_period_s: f64,
 }
 
 impl TickClock {
@@ -44,6 +51,9 @@ impl TickClock {
             last_missed: false,
             last_compute_us: 0.0,
             last_period_s: 0.0,
+            last_sample_ns: None,
+            sample_fresh: true,
+            sample_period_s: 0.0,
         }
     }
 
@@ -78,7 +88,13 @@ impl TickClock {
 
     /// The measured period up to this tick's inputs (s): the nominal one for the first tick or
     /// a clock that did not advance.
+    ///
+    /// A repeated sample (its time stamp that of the last new one) counts a nominal period on a
+    /// virtual clock, so that the setpoint's time keeps pace, and the next new sample's period
+    /// is counted from there; the measurement's own period ([`TickClock::sample_period_s`]) is
+    /// between new samples.
     pub fn measure_period(&mut self, timestamp_ns: u64) -> f64 {
+        self.sample_fresh = self.last_sample_ns != Some(timestamp_ns);
         let dt = match self.last_timestamp_ns {
             Some(last) if timestamp_ns > last => (timestamp_ns - last) as f64 * 1e-9,
             _ => self.period_s(),
@@ -86,9 +102,32 @@ impl TickClock {
         if self.last_timestamp_ns.is_some() {
             self.stats.period.record(dt * 1e6);
         }
-        self.last_timestamp_ns = Some(timestamp_ns);
+        if self.sample_fresh {
+            self.sample_period_s = match self.last_sample_ns {
+                Some(last) if timestamp_ns > last => (timestamp_ns - last) as f64 * 1e-9,
+                _ => self.period_s(),
+            };
+            self.last_sample_ns = Some(timestamp_ns);
+            self.last_timestamp_ns = Some(timestamp_ns);
+        } else {
+            let virtual_ns = self
+                .last_timestamp_ns
+                .unwrap_or(timestamp_ns)
+                .max(timestamp_ns);
+            self.last_timestamp_ns = Some(virtual_ns + self.period_ns);
+        }
         self.last_period_s = dt;
         dt
+    }
+
+    /// Whether this tick's sample is new (not the driver's repeat of the last one).
+    pub fn sample_is_fresh(&self) -> bool {
+        self.sample_fresh
+    }
+
+    /// Time between this tick's sample and the previous new one (s).
+    pub fn sample_period_s(&self) -> f64 {
+        self.sample_period_s
     }
 
     /// Ends a tick: counts it and records its compute time.
@@ -115,5 +154,31 @@ impl TickClock {
             }
         }
         arm.wait_until(self.deadline_ns);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_repeated_sample_keeps_the_setpoint_time_and_the_measurement_skips_it() {
+        let mut c = TickClock::new(1000.0, false, 0, 500.0);
+        assert!((c.measure_period(1_000_000) - 0.001).abs() < 1e-12);
+        assert!(c.sample_is_fresh());
+        // The card's reply lost: the driver repeats its sample.
+        assert!((c.measure_period(1_000_000) - 0.001).abs() < 1e-12);
+        assert!(!c.sample_is_fresh());
+        assert!(
+            (c.now_s() - 0.002).abs() < 1e-12,
+            "the setpoint's time goes on"
+        );
+        // The next new sample, 2 ms after the last new one: 1 ms more for the setpoint (3 ms
+        // in all for 3 ms of time), 2 ms for the measurement.
+        let dt = c.measure_period(3_000_000);
+        assert!(c.sample_is_fresh());
+        assert!((dt - 0.001).abs() < 1e-12, "{dt}");
+        assert!((c.sample_period_s() - 0.002).abs() < 1e-12);
+        assert!((c.now_s() - 0.003).abs() < 1e-12);
     }
 }

@@ -16,7 +16,7 @@ const READ_COUNT_ADDRESS: u16 = 0x10;
 const WRITE_COUNT_ADDRESS: u16 = 0x14;
 
 /// What the link has seen (counted, never dropped silently).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
 pub struct LinkStats {
     /// Read datagrams sent.
     pub reads: u64,
@@ -75,6 +75,10 @@ pub struct Link {
     has_written: bool,
     /// What the link has seen.
     pub stats: LinkStats,
+    /// When the last tick's read was sent: the card samples its inputs as it executes the
+    /// request, a network hop later, not when the reply is taken in (that adds the driver
+    /// thread's own wake-up delay, which would show as velocity noise).
+    pub last_read_sent: Instant,
 }
 
 impl Link {
@@ -101,6 +105,7 @@ impl Link {
             write_count: 0,
             has_written: false,
             stats: LinkStats::default(),
+            last_read_sent: Instant::now(),
         })
     }
 
@@ -220,6 +225,7 @@ impl Link {
     ) -> Result<Option<&[u8]>, LinkError> {
         self.read_count = self.read_count.wrapping_add(1);
         d.patch(sequence.read_count_at, &self.read_count.to_le_bytes());
+        self.last_read_sent = Instant::now();
         self.socket
             .send(d.as_bytes())
             .map_err(|e| self.socket_error(e))?;

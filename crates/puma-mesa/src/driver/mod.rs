@@ -244,7 +244,8 @@ impl MesaArm {
         let bitten = word(s.watchdog, 0) & watchdog::STATUS_BITTEN != 0;
         self.bitten |= bitten;
         let mut inputs = RawInputs {
-            timestamp_ns: self.clock.now_ns(),
+            // Stamped when the request left: the card samples as it executes it.
+            timestamp_ns: self.clock.ns_at(self.link.last_read_sent),
             card_watchdog_bitten: bitten,
             ..RawInputs::default()
         };

@@ -177,7 +177,9 @@ impl<A: ArmIo + CycleClock, C: Controller> ServoLoop<A, C> {
         let (port, handle) = CommandPort::new();
         let clock = TickClock::new(
             config.rate_hz,
-            config.realtime,
+            // An arm that does not wait for the loop (a real card) is late whenever the loop
+            // is: its lateness is measured whether or not the loop runs at real-time priority.
+            config.realtime || !arm.plant_waits_for_loop(),
             arm.now_ns(),
             config.miss_threshold_us,
         );
@@ -414,7 +416,7 @@ impl<A: ArmIo + CycleClock, C: Controller> ServoLoop<A, C> {
             Err(e) => return self.io_failure(&e, tick_start, lateness_us),
         };
         let dt = self.clock.measure_period(inputs.timestamp_ns);
-        let now = inputs.timestamp_ns as f64 * 1e-9;
+        let now = self.clock.now_s();
 
         while let Ok(command) = self.port.commands.pop() {
             let reset = matches!(command, Command::Reset);
@@ -426,7 +428,14 @@ impl<A: ArmIo + CycleClock, C: Controller> ServoLoop<A, C> {
             }
         }
 
-        let encoder_fault = self.measurement.update(&inputs, dt);
+        // A sample repeated by the driver (the card's reply lost this tick) is no new
+        // measurement: the encoders and the velocity filter skip it rather than read a stop.
+        let encoder_fault = if self.clock.sample_is_fresh() {
+            self.measurement
+                .update(&inputs, self.clock.sample_period_s())
+        } else {
+            None
+        };
         if encoder_fault.is_some() {
             self.calibration_trusted = false;
         }

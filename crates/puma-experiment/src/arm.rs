@@ -1,0 +1,271 @@
+//! Which arm a command drives (`--io`): the simulated arm (`sim`, the default), a Mesa 7I97T
+//! card on the network (`mesa:ADDRESS[,wiring=FILE]`), or that card's emulator with the
+//! simulated arm behind it (`mesa-emulator[,wiring=FILE]`: the whole stack through the real
+//! driver over UDP on loopback). [`Arm`] is any of them behind `ArmIo` and `CycleClock`, so the
+//! servo loop and everything above it are the same for all three.
+
+use anyhow::Context;
+use puma_hw::{ArmIo, CycleClock, IoConfig, IoError, RawInputs, RawOutputs};
+use puma_mesa::driver::MesaArm;
+use puma_mesa::wiring::Wiring;
+use puma_mesa_emu::{Emulator, LinkFaults};
+use puma_sim::SimulatedArm;
+use std::net::{IpAddr, SocketAddr};
+use std::path::PathBuf;
+
+/// The `--io` choice.
+#[derive(Debug, Clone, PartialEq)]
+pub enum IoSelection {
+    /// The simulated arm, in process.
+    Sim,
+    /// A 7I97T at this address (port 27181 unless given), with this wiring file (the sample's
+    /// without one).
+    Mesa {
+        /// The card.
+        address: SocketAddr,
+        /// The wiring file.
+        wiring: Option<PathBuf>,
+    },
+    /// The emulated 7I97T on loopback, the simulated arm behind it.
+    MesaEmulator {
+        /// The wiring file.
+        wiring: Option<PathBuf>,
+    },
+}
+
+impl IoSelection {
+    /// The wiring file's contents, or the sample.
+    pub fn wiring(&self) -> anyhow::Result<Wiring> {
+        match self {
+            IoSelection::Sim => Ok(Wiring::sample()),
+            IoSelection::Mesa { wiring, .. } | IoSelection::MesaEmulator { wiring } => match wiring
+            {
+                Some(path) => Ok(Wiring::from_file(path)?),
+                None => Ok(Wiring::sample()),
+            },
+        }
+    }
+
+    /// Whether the arm is the simulated one in this process (directly or behind the
+    /// emulator), whose truth a command may report.
+    pub fn is_simulated(&self) -> bool {
+        !matches!(self, IoSelection::Mesa { .. })
+    }
+}
+
+impl std::str::FromStr for IoSelection {
+    type Err = String;
+
+    fn from_str(text: &str) -> Result<Self, String> {
+        let mut parts = text.split(',');
+        let head = parts.next().unwrap_or("");
+        let mut wiring = None;
+        for option in parts {
+            match option.split_once('=') {
+                Some(("wiring", path)) if !path.is_empty() => wiring = Some(PathBuf::from(path)),
+                _ => {
+                    return Err(format!(
+                        "{text:?}: unknown option {option:?} (the only option is wiring=FILE)"
+                    ))
+                }
+            }
+        }
+        match head {
+            "sim" if wiring.is_none() => Ok(IoSelection::Sim),
+            "sim" => Err(format!("{text:?}: the simulated arm takes no wiring file")),
+            "mesa-emulator" => Ok(IoSelection::MesaEmulator { wiring }),
+            _ => {
+                let Some(address) = head.strip_prefix("mesa:") else {
+                    return Err(format!(
+                        "{text:?}: expected sim, mesa:ADDRESS[,wiring=FILE] or mesa-emulator[,wiring=FILE]"
+                    ));
+                };
+                let address = address
+                    .parse::<SocketAddr>()
+                    .or_else(|_| address.parse::<IpAddr>().map(|ip| SocketAddr::new(ip, puma_mesa::lbp16::UDP_PORT)))
+                    .map_err(|_| format!("{text:?}: {address:?} is not an IP address (the card's, e.g. 192.168.1.121)"))?;
+                Ok(IoSelection::Mesa { address, wiring })
+            }
+        }
+    }
+}
+
+/// A card and, when emulated, its emulator (kept running as long as the arm is).
+pub struct MesaRig {
+    driver: MesaArm,
+    emulator: Option<Emulator>,
+}
+
+impl MesaRig {
+    /// The driver.
+    pub fn driver(&self) -> &MesaArm {
+        &self.driver
+    }
+
+    /// The emulator, when the card is emulated.
+    pub fn emulator(&self) -> Option<&Emulator> {
+        self.emulator.as_ref()
+    }
+}
+
+/// The arm a command drives.
+pub enum Arm {
+    /// The simulated arm.
+    Sim(Box<SimulatedArm>),
+    /// A 7I97T, real or emulated.
+    Mesa(Box<MesaRig>),
+}
+
+impl Arm {
+    /// Opens the arm `selection` names. `simulated` builds the simulated arm (directly, or
+    /// behind the emulator); `loop_io` is the I/O constants the loop converts with (the
+    /// driver's DAC and ADC ranges).
+    pub fn open(
+        selection: &IoSelection,
+        simulated: impl FnOnce() -> anyhow::Result<SimulatedArm>,
+        loop_io: &IoConfig,
+    ) -> anyhow::Result<Arm> {
+        match selection {
+            IoSelection::Sim => Ok(Arm::Sim(Box::new(simulated()?))),
+            IoSelection::Mesa { address, .. } => {
+                let wiring = selection.wiring()?;
+                let driver = MesaArm::connect(*address, wiring, loop_io)
+                    .with_context(|| format!("--io mesa:{address}"))?;
+                Ok(Arm::Mesa(Box::new(MesaRig {
+                    driver,
+                    emulator: None,
+                })))
+            }
+            IoSelection::MesaEmulator { .. } => {
+                let wiring = selection.wiring()?;
+                let emulator = Emulator::start(
+                    "127.0.0.1:0".parse().expect("a socket address"),
+                    simulated()?,
+                    wiring.clone(),
+                    LinkFaults::default(),
+                )
+                .context("--io mesa-emulator: starting the emulated card")?;
+                let driver = MesaArm::connect(emulator.address(), wiring, loop_io)
+                    .context("--io mesa-emulator: the driver against the emulated card")?;
+                Ok(Arm::Mesa(Box::new(MesaRig {
+                    driver,
+                    emulator: Some(emulator),
+                })))
+            }
+        }
+    }
+
+    /// The simulated arm, when it is driven directly.
+    pub fn simulated(&self) -> Option<&SimulatedArm> {
+        match self {
+            Arm::Sim(a) => Some(a),
+            Arm::Mesa(_) => None,
+        }
+    }
+
+    /// The card, when there is one.
+    pub fn mesa(&self) -> Option<&MesaRig> {
+        match self {
+            Arm::Mesa(m) => Some(m),
+            Arm::Sim(_) => None,
+        }
+    }
+
+    /// The arm's true joint angles, where it is simulated (directly or behind the emulator).
+    pub fn true_q_rad(&self) -> Option<[f64; 6]> {
+        match self {
+            Arm::Sim(a) => Some(a.true_q().into()),
+            Arm::Mesa(m) => m.emulator.as_ref().map(|e| e.status().true_q_rad),
+        }
+    }
+}
+
+impl ArmIo for Arm {
+    fn read_inputs(&mut self) -> Result<RawInputs, IoError> {
+        match self {
+            Arm::Sim(a) => a.read_inputs(),
+            Arm::Mesa(m) => m.driver.read_inputs(),
+        }
+    }
+
+    fn write_outputs(&mut self, outputs: &RawOutputs) -> Result<(), IoError> {
+        match self {
+            Arm::Sim(a) => a.write_outputs(outputs),
+            Arm::Mesa(m) => m.driver.write_outputs(outputs),
+        }
+    }
+
+    fn reset_fault(&mut self) -> Result<(), IoError> {
+        match self {
+            Arm::Sim(a) => a.reset_fault(),
+            Arm::Mesa(m) => m.driver.reset_fault(),
+        }
+    }
+}
+
+impl CycleClock for Arm {
+    fn now_ns(&self) -> u64 {
+        match self {
+            Arm::Sim(a) => a.now_ns(),
+            Arm::Mesa(m) => m.driver.now_ns(),
+        }
+    }
+
+    fn wait_until(&mut self, deadline_ns: u64) {
+        match self {
+            Arm::Sim(a) => a.wait_until(deadline_ns),
+            Arm::Mesa(m) => m.driver.wait_until(deadline_ns),
+        }
+    }
+
+    fn wall_instant(&self, deadline_ns: u64) -> Option<std::time::Instant> {
+        match self {
+            Arm::Sim(a) => a.wall_instant(deadline_ns),
+            Arm::Mesa(m) => m.driver.wall_instant(deadline_ns),
+        }
+    }
+
+    fn plant_waits_for_loop(&self) -> bool {
+        match self {
+            Arm::Sim(a) => a.plant_waits_for_loop(),
+            Arm::Mesa(m) => m.driver.plant_waits_for_loop(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn io_selections_parse_and_bad_ones_say_why() {
+        assert_eq!("sim".parse::<IoSelection>(), Ok(IoSelection::Sim));
+        assert_eq!(
+            "mesa:192.168.1.121".parse::<IoSelection>(),
+            Ok(IoSelection::Mesa {
+                address: "192.168.1.121:27181".parse().unwrap(),
+                wiring: None
+            })
+        );
+        assert_eq!(
+            "mesa:10.0.0.2:5000,wiring=lab.toml".parse::<IoSelection>(),
+            Ok(IoSelection::Mesa {
+                address: "10.0.0.2:5000".parse().unwrap(),
+                wiring: Some("lab.toml".into())
+            })
+        );
+        assert_eq!(
+            "mesa-emulator,wiring=w.toml".parse::<IoSelection>(),
+            Ok(IoSelection::MesaEmulator {
+                wiring: Some("w.toml".into())
+            })
+        );
+        let e = "mesa:card.local".parse::<IoSelection>().unwrap_err();
+        assert!(e.contains("not an IP address"), "{e}");
+        let e = "mesa-emulator,speed=3".parse::<IoSelection>().unwrap_err();
+        assert!(e.contains("unknown option \"speed=3\""), "{e}");
+        let e = "real".parse::<IoSelection>().unwrap_err();
+        assert!(e.contains("expected sim, mesa:ADDRESS"), "{e}");
+        assert!("sim,wiring=x".parse::<IoSelection>().is_err());
+    }
+}
