@@ -179,6 +179,12 @@ enum Command {
         /// Print metrics.json on stdout instead of the table.
         #[arg(long)]
         json: bool,
+        /// The arm each run drives: `sim` (the simulated arm, in simulated time),
+        /// `mesa-emulator[,wiring=FILE]` (the Mesa 7I97T emulated on loopback with the simulated
+        /// arm behind it: the real driver over UDP, in wall time) or `mesa:ADDRESS[,wiring=FILE]`
+        /// (a card). The paper's scenario only.
+        #[arg(long, default_value = "sim", value_parser = parse_io)]
+        io: puma_experiment::arm::IoSelection,
     },
     /// Plan and validate a knot file (TOML or JSON), print it in joint space and write the
     /// desired-trajectory figure.
@@ -392,6 +398,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             inject,
             no_figures,
             json,
+            io: io_selection,
         } => {
             if !(inertia_scale.is_finite() && inertia_scale > 0.1 && inertia_scale < 10.0) {
                 bail!("--inertia-scale {inertia_scale}: must be between 0.1 and 10");
@@ -418,7 +425,17 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 vision_faults: split_injections(&inject).1,
                 figures: !no_figures,
                 progress: !json && io::stderr().is_terminal(),
+                io: io_selection,
             };
+            if scenario != Scenario::Paper && options.io != puma_experiment::arm::IoSelection::Sim {
+                bail!("--io {:?}: only the paper's scenario runs on another arm than the simulated one", options.io);
+            }
+            if !options.io.is_simulated() && !options.faults.is_empty() {
+                bail!(
+                    "--inject: faults are injected into the simulated arm; --io {:?} has none",
+                    options.io
+                );
+            }
             if scenario != Scenario::VisualServo && !options.vision_faults.is_empty() {
                 bail!(
                     "--inject {:?}: only --scenario visual-servo has cameras",
@@ -585,6 +602,10 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Log { command } => log_cmd::run(&command)?,
     }
     Ok(ExitCode::SUCCESS)
+}
+
+pub(crate) fn parse_io(text: &str) -> Result<puma_experiment::arm::IoSelection, String> {
+    text.parse()
 }
 
 pub(crate) fn parse_fault(text: &str) -> Result<puma_sim::FaultSpec, String> {

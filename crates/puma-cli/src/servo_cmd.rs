@@ -23,7 +23,7 @@ pub struct ArmArgs {
     /// that IP address, wired as the file says; the sample wiring without one) or
     /// `mesa-emulator[,wiring=FILE]` (the card emulated on loopback with the simulated arm
     /// behind it: the real driver over UDP).
-    #[arg(long, default_value = "sim", value_parser = parse_io)]
+    #[arg(long, default_value = "sim", value_parser = crate::parse_io)]
     pub io: IoSelection,
     /// Seed of the simulated arm's power-on state.
     #[arg(long, default_value_t = 1)]
@@ -161,10 +161,6 @@ fn io_report(arm: &Arm) -> serde_json::Value {
         }),
         None => serde_json::Value::Null,
     }
-}
-
-fn parse_io(text: &str) -> Result<IoSelection, String> {
-    text.parse()
 }
 
 /// Longest the loop follows the arm after a fault before the run ends regardless (s).

@@ -28,12 +28,13 @@ use puma_model::{ArmParams, JointVector, Model, Payload};
 use puma_servo::{
     Command, LogFiles, MotionStats, MotionTick, SafetyLimits, ServoConfig, ServoLoop, ServoState,
 };
-use puma_sim::{FaultSpec, SimOptions, SimulatedArm};
+use puma_sim::{FaultSpec, SimOptions};
 use puma_traj::knots::KnotFile;
 use puma_traj::plan::PlanOptions;
 use puma_traj::{plan_path, JointMove, PlannedPath, Trajectory};
 use serde::{Serialize, Serializer};
 
+use crate::arm::{Arm, IoSelection};
 use crate::plots::{Run, Series};
 use crate::setup as arm_setup;
 
@@ -56,6 +57,7 @@ impl ExperimentOptions {
             vision_faults: Vec::new(),
             figures: true,
             progress: false,
+            io: IoSelection::Sim,
         }
     }
 
@@ -118,6 +120,9 @@ pub struct ExperimentOptions {
     pub figures: bool,
     /// Show a progress bar.
     pub progress: bool,
+    /// The arm each run drives (`--io`): the simulated arm, a Mesa 7I97T, or its emulator with
+    /// the simulated arm behind it. The paper's scenario only.
+    pub io: IoSelection,
 }
 
 /// Metrics of one controller, per joint arrays in SI units.
@@ -308,21 +313,21 @@ fn run_controller<C: ControllerSet>(
     options: &ExperimentOptions,
 ) -> anyhow::Result<(Series, ControllerMetrics)> {
     let controller = C::by_name(name).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let arm = arm_setup::simulated_arm(&options.plant, options.sim_options())?;
+    let loop_io = arm_setup::loop_io(model)?;
+    let arm = Arm::open(
+        &options.io,
+        || arm_setup::simulated_arm(&options.plant, options.sim_options()),
+        &loop_io,
+    )
+    .with_context(|| format!("controller {name}: the arm"))?;
     let dir = options.out.join(name);
     let config = ServoConfig {
         rate_hz: options.rate_hz,
         log: LogFiles::in_dir(&dir),
         ..ServoConfig::default()
     };
-    let mut servo = ServoLoop::new(
-        arm,
-        model.clone(),
-        &arm_setup::loop_io(model)?,
-        controller,
-        config,
-    )
-    .with_context(|| format!("controller {name}: starting the servo loop"))?;
+    let mut servo = ServoLoop::new(arm, model.clone(), &loop_io, controller, config)
+        .with_context(|| format!("controller {name}: starting the servo loop"))?;
     declare_friction_mismatch(&mut servo, options.friction_scale);
     let duration = trajectory.duration_s();
     let ticks = ((duration + 3.0) * options.rate_hz).round() as usize;
@@ -444,7 +449,7 @@ fn run_controller<C: ControllerSet>(
 /// Ends a faulted run: one more second of loop for the log, then the metrics of what ran.
 fn finish_run<C: ControllerSet>(
     name: &str,
-    mut servo: ServoLoop<SimulatedArm, C>,
+    mut servo: ServoLoop<Arm, C>,
     series: Series,
     phases: Phases,
     misses: u64,

@@ -1,0 +1,207 @@
+//! The whole stack through the real Mesa 7I97T driver over UDP, against the emulated card with
+//! the simulated arm behind it (`--io mesa-emulator`): the paper's experiment gives the
+//! `metrics.json` of the simulated arm's run, within what the card's resolution and the wall
+//! clock make; injected faults come through the card named as on the simulated arm. Every
+//! process has a time limit and is killed on expiry.
+//!
+//! A test binary of its own, its runs one at a time: the loop runs on the wall clock here, and
+//! a machine shared with other tests' processes stalls it (the collision observer reads a
+//! stalled tick's timing as torque the model cannot explain). Behaviour is tested here, timing
+//! in `puma servo-stats` and the benchmarks.
+
+use std::process::{Child, Command, Stdio};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+/// One wall-clock run at a time.
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
+
+use serde_json::Value;
+
+/// Longest one run may take (debug build, loaded machine, wall-clock time).
+const RUN_LIMIT: Duration = Duration::from_secs(180);
+
+fn run(args: &[&str], what: &str) -> (i32, Value, String) {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let mut child: Child = Command::new(env!("CARGO_BIN_EXE_puma"))
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("puma runs");
+    let started = Instant::now();
+    while child.try_wait().expect("waiting for puma").is_none() {
+        if started.elapsed() > RUN_LIMIT {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("{what}: no exit within {RUN_LIMIT:?}; killed");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let out = child.wait_with_output().expect("output");
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    let json = serde_json::from_str(stdout.trim())
+        .unwrap_or_else(|e| panic!("{what}: {e}: {stdout} {stderr}"));
+    (out.status.code().unwrap_or(-1), json, stderr)
+}
+
+fn keys(v: &Value) -> Vec<String> {
+    let mut k: Vec<String> = v.as_object().unwrap().keys().cloned().collect();
+    k.sort();
+    k
+}
+
+#[test]
+fn the_papers_experiment_through_the_emulated_card_gives_the_simulated_arms_metrics() {
+    let base = std::env::temp_dir().join(format!("puma-mesa-experiment-{}", std::process::id()));
+    let args = |io: &'static str, out: &str| {
+        vec![
+            "experiment",
+            "--io",
+            io,
+            "--controllers",
+            "ct",
+            "--no-figures",
+            "--json",
+            "--out",
+            out,
+        ]
+        .into_iter()
+        .map(String::from)
+        .collect::<Vec<_>>()
+    };
+    let sim_out = base.join("sim").display().to_string();
+    let card_out = base.join("card").display().to_string();
+    let (code_sim, sim, _) = run(
+        &args("sim", &sim_out)
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+        "experiment --io sim",
+    );
+    let (code_card, card, stderr) = run(
+        &args("mesa-emulator", &card_out)
+            .iter()
+            .map(String::as_str)
+            .collect::<Vec<_>>(),
+        "experiment --io mesa-emulator",
+    );
+    assert_eq!((code_sim, code_card), (0, 0), "{card} {stderr}");
+    // The same object, key for key.
+    assert_eq!(keys(&sim), keys(&card));
+    let (s, c) = (&sim["controllers"]["ct"], &card["controllers"]["ct"]);
+    assert_eq!(keys(s), keys(c));
+    assert!(c["fault"].is_null(), "{c}");
+    // The tracking errors: the card's 12-bit PWM is the DAC's step and the pots are read at
+    // start only, so what differs is the wall clock's jitter: within 0.5 mrad RMS and 1 mrad
+    // peak per joint (the errors themselves are 7 to 34 mrad).
+    for j in 0..6 {
+        let (rs, rc) = (
+            s["rms_error_dynamic"][j].as_f64().unwrap(),
+            c["rms_error_dynamic"][j].as_f64().unwrap(),
+        );
+        let (ms, mc) = (
+            s["max_error_dynamic"][j].as_f64().unwrap(),
+            c["max_error_dynamic"][j].as_f64().unwrap(),
+        );
+        assert!(
+            (rs - rc).abs() < 5e-4,
+            "joint {}: RMS error {rc} rad through the card, {rs} rad direct",
+            j + 1
+        );
+        assert!(
+            (ms - mc).abs() < 1e-3,
+            "joint {}: peak error {mc} rad through the card, {ms} rad direct",
+            j + 1
+        );
+    }
+    let _ = std::fs::remove_dir_all(&base);
+}
+
+#[test]
+fn injected_faults_come_through_the_card_named_and_the_arm_ends_at_rest() {
+    let base = std::env::temp_dir().join(format!("puma-mesa-faults-{}", std::process::id()));
+    // Calibration through the card ends at about 3 s of the arm's time; the motion follows.
+    let faults = [
+        ("encoder-jump:1@5.2", "encoder-jump"),
+        ("amp-fault:5@5.0", "amplifier-fault"),
+        ("power-loss@4.8", "arm-power-lost"),
+    ];
+    for (fault, expected) in faults {
+        let dir = base.join(fault.replace([':', '@'], "_"));
+        let dir_text = dir.display().to_string();
+        let what = format!("servo-stats --io mesa-emulator --inject {fault}");
+        let args = [
+            "servo-stats",
+            "--io",
+            "mesa-emulator",
+            "--motion",
+            "--seconds",
+            "4",
+            "--controller",
+            "ct",
+            "--inject",
+            fault,
+            "--log",
+            &dir_text,
+            "--json",
+        ];
+        let (code, json, stderr) = run(&args, &what);
+        assert_ne!(code, 0, "{what}: {json} {stderr}");
+        let record = &json["last_fault"];
+        let violations: Vec<&str> = record["violations"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter_map(Value::as_str)
+            .collect();
+        assert!(
+            violations.contains(&expected),
+            "{what}: {violations:?} {json}"
+        );
+        assert_eq!(record["at_rest"], true, "{what}: {record}");
+        // Through the card, and the card's link said what it lost.
+        assert_eq!(json["io"]["emulated"], true, "{what}: {json}");
+        assert!(
+            json["io"]["link"]["reads"].as_u64().unwrap() > 1000,
+            "{what}: {json}"
+        );
+        assert!(dir.join("run.csv").exists(), "{what}: no log");
+    }
+    let _ = std::fs::remove_dir_all(&base);
+}
+
+#[test]
+fn a_bad_io_selection_is_refused_saying_why() {
+    for (io, says) in [
+        ("mesa:card.local", "not an IP address"),
+        ("mesa-emulator,speed=3", "unknown option"),
+        ("real", "expected sim, mesa:ADDRESS"),
+        (
+            "mesa-emulator,wiring=/nonexistent/w.toml",
+            "/nonexistent/w.toml",
+        ),
+    ] {
+        let out = Command::new(env!("CARGO_BIN_EXE_puma"))
+            .args(["hold", "--io", io, "--seconds", "1"])
+            .output()
+            .unwrap();
+        assert_ne!(out.status.code(), Some(0), "--io {io}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains(says), "--io {io}: {stderr}");
+    }
+    // A card that is not there: the driver says so (a free port on loopback).
+    let free = std::net::UdpSocket::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_puma"))
+        .args(["hold", "--io", &format!("mesa:{free}"), "--seconds", "1"])
+        .output()
+        .unwrap();
+    assert_ne!(out.status.code(), Some(0));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("did not answer"), "{stderr}");
+}
