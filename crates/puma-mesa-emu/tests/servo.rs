@@ -14,7 +14,13 @@ use puma_mesa_emu::{Emulator, LinkFaults};
 use puma_model::Model;
 use puma_servo::{Command, FaultReason, ServoConfig, ServoLoop, ServoState};
 use puma_sim::{SimOptions, SimulatedArm};
+use std::sync::Mutex;
 use std::time::{Duration, Instant};
+
+/// One wall-clock loop at a time: tests run in parallel on shared cores, and a loop stalled by
+/// another test's loop shows it as torque the model cannot explain (behaviour is tested here,
+/// timing in the benchmarks).
+static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
 /// The sample wiring; a watchdog and a reply timeout that a shared test machine's stalls do not
 /// reach (behaviour is tested here, timing in the benchmark).
@@ -26,6 +32,10 @@ fn wiring() -> Wiring {
 }
 
 fn calibrated() -> (Emulator, ServoLoop<MesaArm>) {
+    calibrated_with(wiring())
+}
+
+fn calibrated_with(wiring: Wiring) -> (Emulator, ServoLoop<MesaArm>) {
     let arm = SimulatedArm::new(SimOptions {
         seed: 11,
         ..SimOptions::default()
@@ -33,11 +43,11 @@ fn calibrated() -> (Emulator, ServoLoop<MesaArm>) {
     let emulator = Emulator::start(
         "127.0.0.1:0".parse().unwrap(),
         arm,
-        wiring(),
+        wiring.clone(),
         LinkFaults::default(),
     )
     .unwrap();
-    let driver = MesaArm::connect(emulator.address(), wiring(), &IoConfig::puma560()).unwrap();
+    let driver = MesaArm::connect(emulator.address(), wiring, &IoConfig::puma560()).unwrap();
     let mut servo = ServoLoop::new(
         driver,
         Model::puma560(),
@@ -73,7 +83,12 @@ fn fault_of(servo: &ServoLoop<MesaArm>) -> FaultReason {
 
 #[test]
 fn the_loop_calibrates_through_the_card_and_a_lost_link_is_a_named_fault() {
-    let (emulator, mut servo) = calibrated();
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    // Lost replies are waited for 2 ms each here: three in a row are 6 ms, within the loop's
+    // own 20 ms deadline watchdog, so the link's fault is the one found.
+    let mut w = wiring();
+    w.card.reply_timeout_us = 2_000;
+    let (emulator, mut servo) = calibrated_with(w);
     servo.run_for(0.3);
     assert_eq!(servo.state(), ServoState::Holding);
     assert_tracks_truth(&servo, &emulator);
@@ -119,6 +134,7 @@ fn the_loop_calibrates_through_the_card_and_a_lost_link_is_a_named_fault() {
 
 #[test]
 fn a_stalled_loop_is_caught_by_the_card_watchdog_and_the_reset_re_arms_it() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     let (emulator, mut servo) = calibrated();
     servo.run_for(0.2);
     assert!(emulator.status().arm_outputs.amplifiers_enabled);
@@ -183,6 +199,7 @@ fn move_and_settle<A: puma_hw::ArmIo + puma_hw::CycleClock>(
 
 #[test]
 fn a_move_through_the_card_ends_where_the_simulated_arm_ends() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     // The direct simulated arm, the loop in lock step with it.
     let arm = SimulatedArm::new(SimOptions {
         seed: 11,

@@ -105,6 +105,8 @@ pub struct MesaArm {
     lost_writes_seen: u64,
     remote_failures: u64,
     bitten: bool,
+    /// The watchdog's timer is set (by the first write after start or after a reset).
+    watchdog_armed: bool,
 }
 
 /// Pins of the ports (17 per connector, §8.1).
@@ -167,7 +169,7 @@ impl MesaArm {
             pots[j] = remote.input(w.pot_input)?;
         }
         let (read, slots) = build_read(&layout, &remote)?;
-        let mut arm = Self {
+        let arm = Self {
             link,
             layout,
             card: wiring.card,
@@ -190,9 +192,11 @@ impl MesaArm {
             lost_writes_seen: 0,
             remote_failures: 0,
             bitten: false,
+            watchdog_armed: false,
         };
-        // The watchdog last: from here the loop must pet it.
-        arm.arm_watchdog()?;
+        // The watchdog stays disabled until the loop's first write sets it (as hm2's
+        // watchdog.c L215-237 does): whatever the loop does between this and its first tick
+        // (its log, its thread set-up) is not a stall.
         Ok(arm)
     }
 
@@ -221,17 +225,12 @@ impl MesaArm {
         self.remote.serial
     }
 
-    fn arm_watchdog(&mut self) -> Result<(), LinkError> {
-        let w = self.layout.watchdog;
-        let timer = watchdog::timer_for(
+    /// The watchdog's timer for the wiring's timeout.
+    fn watchdog_timer(&self) -> u32 {
+        watchdog::timer_for(
             (self.card.watchdog_timeout_ms * 1e6) as u64,
             self.layout.clock_low_hz,
-        );
-        let mut d = Datagram::new();
-        d.write_registers(w.register(watchdog::REG_STATUS, 0), &[0])?;
-        d.write_registers(w.register(watchdog::REG_TIMER, 0), &[timer])?;
-        d.write_registers(w.register(watchdog::REG_RESET, 0), &[watchdog::PET])?;
-        self.link.send(&d)
+        )
     }
 
     /// A tick's inputs from its reply. `trust_latches`: the last write reached the card (a
@@ -573,6 +572,7 @@ impl ArmIo for MesaArm {
         if outputs.amplifiers_enabled {
             relays |= 1 << self.wiring.outputs.amplifier_power;
         }
+        let timer = self.watchdog_timer();
         let d = &mut self.write;
         d.clear();
         let build = (|| -> Result<(), Lbp16Error> {
@@ -593,6 +593,11 @@ impl ArmIo for MesaArm {
                     &controls,
                 )?;
             }
+            if !self.watchdog_armed {
+                // The first write: "has bitten" cleared, the timeout set, then petted.
+                d.write_registers(l.watchdog.register(watchdog::REG_STATUS, 0), &[0])?;
+                d.write_registers(l.watchdog.register(watchdog::REG_TIMER, 0), &[timer])?;
+            }
             d.write_registers(
                 l.watchdog.register(watchdog::REG_RESET, 0),
                 &[watchdog::PET],
@@ -608,6 +613,7 @@ impl ArmIo for MesaArm {
             .tick_write(&self.write)
             .map_err(|e| IoError::Device(e.to_string()))?;
         self.controls_dirty = false;
+        self.watchdog_armed = true;
         Ok(())
     }
 
@@ -617,6 +623,7 @@ impl ArmIo for MesaArm {
         }
         // The bite cleared the directions: outputs safe first, then the ports again, then the
         // watchdog (hm2_watchdog_write's recovery, watchdog.c L256-280).
+        self.watchdog_armed = true;
         self.write_outputs(&RawOutputs::SAFE)?;
         let idrom = read_idrom(&mut self.link).map_err(|e| match e {
             ReadIdromError::Link(l) => IoError::Device(l.to_string()),
@@ -624,8 +631,8 @@ impl ArmIo for MesaArm {
         })?;
         write_directions(&mut self.link, &self.layout, &idrom)
             .map_err(|e| IoError::Device(e.to_string()))?;
-        self.arm_watchdog()
-            .map_err(|e| IoError::Device(e.to_string()))?;
+        // The next write sets the watchdog again (and clears "has bitten").
+        self.watchdog_armed = false;
         self.bitten = false;
         Ok(())
     }
