@@ -9,9 +9,11 @@
 //! stalled tick's timing as torque the model cannot explain). Behaviour is tested here, timing
 //! in `puma servo-stats` and the benchmarks.
 
-use std::process::{Child, Command, Stdio};
+mod common;
+
+use std::process::Command;
 use std::sync::Mutex;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// One wall-clock run at a time.
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
@@ -23,28 +25,14 @@ const RUN_LIMIT: Duration = Duration::from_secs(180);
 
 fn run(args: &[&str], what: &str) -> (i32, Value, String) {
     let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
-    let mut child: Child = Command::new(env!("CARGO_BIN_EXE_puma"))
-        .args(args)
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("puma runs");
-    let started = Instant::now();
-    while child.try_wait().expect("waiting for puma").is_none() {
-        if started.elapsed() > RUN_LIMIT {
-            let _ = child.kill();
-            let _ = child.wait();
-            panic!("{what}: no exit within {RUN_LIMIT:?}; killed");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let out = child.wait_with_output().expect("output");
-    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
-    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
-    let json = serde_json::from_str(stdout.trim())
-        .unwrap_or_else(|e| panic!("{what}: {e}: {stdout} {stderr}"));
-    (out.status.code().unwrap_or(-1), json, stderr)
+    let done = common::run(
+        Command::new(env!("CARGO_BIN_EXE_puma")).args(args),
+        RUN_LIMIT,
+        what,
+    );
+    let json = serde_json::from_str(done.stdout.trim())
+        .unwrap_or_else(|e| panic!("{what}: {e}: {} {}", done.stdout, done.stderr));
+    (done.code(), json, done.stderr)
 }
 
 fn keys(v: &Value) -> Vec<String> {
