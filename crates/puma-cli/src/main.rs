@@ -20,6 +20,7 @@ mod bridges;
 mod calibrate_cmd;
 mod camera_node;
 mod export_cmd;
+mod inputs_cmd;
 mod log_cmd;
 mod model_cmd;
 mod plant_args;
@@ -198,7 +199,14 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Calibrate the simulated arm, then hold it where it is with the servo loop.
+    /// Read the arm's inputs with its outputs held safe (amplifiers off, brakes on) and print
+    /// them five times a second: counters, potentiometers, index latches, amplifier faults,
+    /// arm power, e-stop. For commissioning a card (docs/hardware.md).
+    Inputs {
+        #[command(flatten)]
+        args: inputs_cmd::InputsArgs,
+    },
+    /// Calibrate the arm (`--io`: the simulated one by default), then hold it where it is.
     Hold {
         #[command(flatten)]
         arm: servo_cmd::ArmArgs,
@@ -206,7 +214,7 @@ enum Command {
         #[arg(long, default_value_t = 2.0)]
         seconds: f64,
     },
-    /// Calibrate the simulated arm, then step one joint or the flange, within limits.
+    /// Calibrate the arm (`--io`), then step one joint or the flange, within limits.
     Jog {
         #[command(flatten)]
         arm: servo_cmd::ArmArgs,
@@ -224,7 +232,7 @@ enum Command {
         #[arg(long, default_value_t = 1.0)]
         speed: f64,
     },
-    /// Run the servo loop on the simulated arm and report its timing.
+    /// Run the servo loop on the arm (`--io`) and report its timing.
     ServoStats {
         #[command(flatten)]
         arm: servo_cmd::ArmArgs,
@@ -516,6 +524,11 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         }
         Command::Plan { file, out, json } => {
             if !experiment::plan_only(&model, &file, &out, json)? {
+                return Ok(ExitCode::from(1));
+            }
+        }
+        Command::Inputs { args } => {
+            if !inputs_cmd::inputs(&model, &plant, &args)? {
                 return Ok(ExitCode::from(1));
             }
         }

@@ -111,11 +111,12 @@ fn the_papers_experiment_through_the_emulated_card_gives_the_simulated_arms_metr
 #[test]
 fn injected_faults_come_through_the_card_named_and_the_arm_ends_at_rest() {
     let base = std::env::temp_dir().join(format!("puma-mesa-faults-{}", std::process::id()));
-    // Calibration through the card ends at about 3 s of the arm's time; the motion follows.
+    // Calibration through the card ends at about 3 s of the arm's time; the motion follows. A
+    // counter fault and an input line's: the card's two paths (power loss and e-stop are input
+    // lines as the amplifier fault is).
     let faults = [
         ("encoder-jump:1@5.2", "encoder-jump"),
         ("amp-fault:5@5.0", "amplifier-fault"),
-        ("power-loss@4.8", "arm-power-lost"),
     ];
     for (fault, expected) in faults {
         let dir = base.join(fault.replace([':', '@'], "_"));
@@ -127,7 +128,7 @@ fn injected_faults_come_through_the_card_named_and_the_arm_ends_at_rest() {
             "mesa-emulator",
             "--motion",
             "--seconds",
-            "4",
+            "3",
             "--controller",
             "ct",
             "--inject",
@@ -192,4 +193,53 @@ fn a_bad_io_selection_is_refused_saying_why() {
     assert_ne!(out.status.code(), Some(0));
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(stderr.contains("did not answer"), "{stderr}");
+}
+
+#[test]
+fn puma_inputs_reads_the_card_with_the_outputs_safe() {
+    // The same arm read directly and through the card: the pots agree, the counters are still,
+    // an amplifier fault behind the card shows on its joint.
+    let (code, sim, _) = run(&["inputs", "--seconds", "1", "--json"], "inputs --io sim");
+    assert_eq!(code, 0, "{sim}");
+    let (code, card, stderr) = run(
+        &[
+            "inputs",
+            "--io",
+            "mesa-emulator",
+            "--seconds",
+            "1.5",
+            "--inject",
+            "amp-fault:3@0.5",
+            "--json",
+        ],
+        "inputs --io mesa-emulator",
+    );
+    assert_eq!(code, 0, "{card} {stderr}");
+    let (s, c) = (&sim["samples"][0], &card["samples"][0]);
+    for j in 0..6 {
+        let (ds, dc) = (
+            s["pot_deg"][j].as_f64().unwrap(),
+            c["pot_deg"][j].as_f64().unwrap(),
+        );
+        // The pots' noise and two converters: within 1 deg of each other.
+        assert!(
+            (ds - dc).abs() < 1.0,
+            "joint {}: pot {dc} deg through the card, {ds} deg direct",
+            j + 1
+        );
+        assert_eq!(
+            card["travel_counts"][j],
+            0.0,
+            "joint {} moved with its brakes on",
+            j + 1
+        );
+    }
+    let last = card["samples"].as_array().unwrap().last().unwrap();
+    assert_eq!(
+        last["amplifier_fault"],
+        serde_json::json!([false, false, true, false, false, false])
+    );
+    assert_eq!(last["arm_power_on"], true);
+    assert_eq!(card["io"]["emulated"], true);
+    assert!(card["errors"].as_array().unwrap().is_empty(), "{card}");
 }

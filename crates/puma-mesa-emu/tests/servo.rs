@@ -238,3 +238,39 @@ fn a_move_through_the_card_ends_where_the_simulated_arm_ends() {
         );
     }
 }
+
+#[test]
+fn a_reversed_amplifier_input_is_stopped_during_calibration_naming_its_joint() {
+    let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    // The cable as the sample says; the driver's file wrongly says joint 2's input is reversed
+    // (docs/hardware.md, commissioning step 5).
+    let arm = SimulatedArm::new(SimOptions {
+        seed: 11,
+        ..SimOptions::default()
+    });
+    let emulator = Emulator::start(
+        "127.0.0.1:0".parse().unwrap(),
+        arm,
+        wiring(),
+        LinkFaults::default(),
+    )
+    .unwrap();
+    let mut wrong = wiring();
+    wrong.joint[1].analog_out_invert = true;
+    let driver = MesaArm::connect(emulator.address(), wrong, &IoConfig::puma560()).unwrap();
+    let mut servo = ServoLoop::new(
+        driver,
+        Model::puma560(),
+        &IoConfig::puma560(),
+        AnyController::by_name("pd-gravity").unwrap(),
+        ServoConfig::default(),
+    )
+    .unwrap();
+    let _ = servo.calibrate(CalibrationOptions::default());
+    assert!(servo.state().is_fault(), "{:?}", servo.state());
+    let reason = fault_of(&servo);
+    assert_eq!(reason.joint(), Some(2), "{reason}");
+    // The card's enables off with the fault.
+    std::thread::sleep(Duration::from_millis(20));
+    assert!(!emulator.status().arm_outputs.amplifiers_enabled);
+}
