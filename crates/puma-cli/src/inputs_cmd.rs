@@ -55,30 +55,17 @@ pub fn inputs(model: &Model, plant: &ArmParams, args: &InputsArgs) -> anyhow::Re
     if !(args.seconds.is_finite() && args.seconds > 0.0 && args.seconds <= 3600.0) {
         bail!("--seconds {}: must be in (0, 3600]", args.seconds);
     }
-    if !args.io.is_simulated() && !args.inject.is_empty() {
-        bail!(
-            "--inject: faults are injected into the simulated arm; --io {:?} has none",
-            args.io
-        );
-    }
     let io = arm_setup::loop_io(model)?;
     let conversion = Conversion::new(&io);
     let mut arm = Arm::open(
         &args.io,
-        || {
-            arm_setup::simulated_arm(
-                plant,
-                SimOptions {
-                    seed: args.seed,
-                    // The simulated arm in wall time, as the card's.
-                    pacing: match args.io {
-                        IoSelection::Sim => Pacing::WallClock,
-                        _ => Pacing::AsFastAsPossible,
-                    },
-                    faults: args.inject.clone(),
-                    ..SimOptions::default()
-                },
-            )
+        plant,
+        SimOptions {
+            seed: args.seed,
+            // The simulated arm in wall time, as a card's.
+            pacing: Pacing::WallClock,
+            faults: args.inject.clone(),
+            ..SimOptions::default()
         },
         &io,
     )?;

@@ -438,12 +438,6 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             if scenario != Scenario::Paper && options.io != puma_experiment::arm::IoSelection::Sim {
                 bail!("--io {:?}: only the paper's scenario runs on another arm than the simulated one", options.io);
             }
-            if !options.io.is_simulated() && !options.faults.is_empty() {
-                bail!(
-                    "--inject: faults are injected into the simulated arm; --io {:?} has none",
-                    options.io
-                );
-            }
             if scenario != Scenario::VisualServo && !options.vision_faults.is_empty() {
                 bail!(
                     "--inject {:?}: only --scenario visual-servo has cameras",

@@ -74,29 +74,14 @@ fn start(model: &Model, plant: &ArmParams, args: &ArmArgs) -> anyhow::Result<Ser
     }
     let controller = AnyController::by_name(&args.controller)
         .map_err(|e| anyhow::anyhow!("--controller: {e}"))?;
-    if !args.io.is_simulated() && !args.inject.is_empty() {
-        bail!(
-            "--inject: faults are injected into the simulated arm; --io {:?} has none",
-            args.io
-        );
-    }
-    // Behind the emulator the arm moves in wall time (the emulator advances it).
-    let pacing = match args.io {
-        IoSelection::Sim => plant_pacing(args.realtime, args.wall_clock_plant),
-        _ => Pacing::AsFastAsPossible,
-    };
     let arm = Arm::open(
         &args.io,
-        || {
-            arm_setup::simulated_arm(
-                plant,
-                SimOptions {
-                    seed: args.seed,
-                    pacing,
-                    faults: args.inject.clone(),
-                    ..SimOptions::default()
-                },
-            )
+        plant,
+        SimOptions {
+            seed: args.seed,
+            pacing: plant_pacing(args.realtime, args.wall_clock_plant),
+            faults: args.inject.clone(),
+            ..SimOptions::default()
         },
         &arm_setup::loop_io(model)?,
     )?;

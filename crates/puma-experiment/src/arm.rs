@@ -4,12 +4,14 @@
 //! driver over UDP on loopback). [`Arm`] is any of them behind `ArmIo` and `CycleClock`, so the
 //! servo loop and everything above it are the same for all three.
 
-use anyhow::Context;
+use crate::setup::simulated_arm;
+use anyhow::{bail, Context};
 use puma_hw::{ArmIo, CycleClock, IoConfig, IoError, RawInputs, RawOutputs};
 use puma_mesa::driver::MesaArm;
 use puma_mesa::wiring::Wiring;
 use puma_mesa_emu::{Emulator, LinkFaults};
-use puma_sim::SimulatedArm;
+use puma_model::ArmParams;
+use puma_sim::{Pacing, SimOptions, SimulatedArm};
 use std::net::{IpAddr, SocketAddr};
 use std::path::PathBuf;
 
@@ -44,12 +46,6 @@ impl IoSelection {
                 None => Ok(Wiring::sample()),
             },
         }
-    }
-
-    /// Whether the arm is the simulated one in this process (directly or behind the
-    /// emulator), whose truth a command may report.
-    pub fn is_simulated(&self) -> bool {
-        !matches!(self, IoSelection::Mesa { .. })
     }
 }
 
@@ -117,17 +113,22 @@ pub enum Arm {
 }
 
 impl Arm {
-    /// Opens the arm `selection` names. `simulated` builds the simulated arm (directly, or
-    /// behind the emulator); `loop_io` is the I/O constants the loop converts with (the
-    /// driver's DAC and ADC ranges).
+    /// Opens the arm `selection` names: the simulated arm `plant` with `options` (directly, or
+    /// behind the emulator, which advances it in wall time itself: its pacing is the emulator's),
+    /// or a card (refused with faults to inject: a real arm has none to take). `loop_io` is the
+    /// I/O constants the loop converts with (the driver's DAC and ADC ranges).
     pub fn open(
         selection: &IoSelection,
-        simulated: impl FnOnce() -> anyhow::Result<SimulatedArm>,
+        plant: &ArmParams,
+        mut options: SimOptions,
         loop_io: &IoConfig,
     ) -> anyhow::Result<Arm> {
         match selection {
-            IoSelection::Sim => Ok(Arm::Sim(Box::new(simulated()?))),
+            IoSelection::Sim => Ok(Arm::Sim(Box::new(simulated_arm(plant, options)?))),
             IoSelection::Mesa { address, .. } => {
+                if !options.faults.is_empty() {
+                    bail!("--inject: faults are injected into the simulated arm; --io {selection:?} has none");
+                }
                 let wiring = selection.wiring()?;
                 let driver = MesaArm::connect(*address, wiring, loop_io)
                     .with_context(|| format!("--io mesa:{address}"))?;
@@ -138,9 +139,10 @@ impl Arm {
             }
             IoSelection::MesaEmulator { .. } => {
                 let wiring = selection.wiring()?;
+                options.pacing = Pacing::AsFastAsPossible;
                 let emulator = Emulator::start(
                     "127.0.0.1:0".parse().expect("a socket address"),
-                    simulated()?,
+                    simulated_arm(plant, options)?,
                     wiring.clone(),
                     LinkFaults::default(),
                 )

@@ -314,12 +314,8 @@ fn run_controller<C: ControllerSet>(
 ) -> anyhow::Result<(Series, ControllerMetrics)> {
     let controller = C::by_name(name).map_err(|e| anyhow::anyhow!("{e}"))?;
     let loop_io = arm_setup::loop_io(model)?;
-    let arm = Arm::open(
-        &options.io,
-        || arm_setup::simulated_arm(&options.plant, options.sim_options()),
-        &loop_io,
-    )
-    .with_context(|| format!("controller {name}: the arm"))?;
+    let arm = Arm::open(&options.io, &options.plant, options.sim_options(), &loop_io)
+        .with_context(|| format!("controller {name}: the arm"))?;
     let dir = options.out.join(name);
     let config = ServoConfig {
         rate_hz: options.rate_hz,

@@ -35,27 +35,42 @@ fn calibrated() -> (Emulator, ServoLoop<MesaArm>) {
     calibrated_with(wiring())
 }
 
-fn calibrated_with(wiring: Wiring) -> (Emulator, ServoLoop<MesaArm>) {
-    let arm = SimulatedArm::new(SimOptions {
+/// The arm of every test (seed 11), as the simulator builds it.
+fn the_arm() -> SimulatedArm {
+    SimulatedArm::new(SimOptions {
         seed: 11,
         ..SimOptions::default()
-    });
-    let emulator = Emulator::start(
-        "127.0.0.1:0".parse().unwrap(),
+    })
+}
+
+/// The loop of every test (pd-gravity, the defaults) on `arm`, not yet calibrated.
+fn pd_gravity_loop<A: puma_hw::ArmIo + puma_hw::CycleClock>(arm: A) -> ServoLoop<A> {
+    ServoLoop::new(
         arm,
-        wiring.clone(),
-        LinkFaults::default(),
-    )
-    .unwrap();
-    let driver = MesaArm::connect(emulator.address(), wiring, &IoConfig::puma560()).unwrap();
-    let mut servo = ServoLoop::new(
-        driver,
         Model::puma560(),
         &IoConfig::puma560(),
         AnyController::by_name("pd-gravity").unwrap(),
         ServoConfig::default(),
     )
+    .unwrap()
+}
+
+/// The arm behind the emulated card wired as `cable`, the loop's driver reading its wiring as
+/// `file` says (the same but for a mistake a test makes in it); not yet calibrated.
+fn through_card(cable: Wiring, file: Wiring) -> (Emulator, ServoLoop<MesaArm>) {
+    let emulator = Emulator::start(
+        "127.0.0.1:0".parse().unwrap(),
+        the_arm(),
+        cable,
+        LinkFaults::default(),
+    )
     .unwrap();
+    let driver = MesaArm::connect(emulator.address(), file, &IoConfig::puma560()).unwrap();
+    (emulator, pd_gravity_loop(driver))
+}
+
+fn calibrated_with(wiring: Wiring) -> (Emulator, ServoLoop<MesaArm>) {
+    let (emulator, mut servo) = through_card(wiring.clone(), wiring);
     let report = servo.calibrate(CalibrationOptions::default()).unwrap();
     assert_eq!(servo.state(), ServoState::Holding, "{report:?}");
     (emulator, servo)
@@ -201,18 +216,7 @@ fn move_and_settle<A: puma_hw::ArmIo + puma_hw::CycleClock>(
 fn a_move_through_the_card_ends_where_the_simulated_arm_ends() {
     let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     // The direct simulated arm, the loop in lock step with it.
-    let arm = SimulatedArm::new(SimOptions {
-        seed: 11,
-        ..SimOptions::default()
-    });
-    let mut direct = ServoLoop::new(
-        arm,
-        Model::puma560(),
-        &IoConfig::puma560(),
-        AnyController::by_name("pd-gravity").unwrap(),
-        ServoConfig::default(),
-    )
-    .unwrap();
+    let mut direct = pd_gravity_loop(the_arm());
     direct.calibrate(CalibrationOptions::default()).unwrap();
     let (q_direct, worst_direct) = move_and_settle(&mut direct);
     // The same arm behind the card, the loop on the wall clock.
@@ -244,28 +248,9 @@ fn a_reversed_amplifier_input_is_stopped_during_calibration_naming_its_joint() {
     let _turn = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
     // The cable as the sample says; the driver's file wrongly says joint 2's input is reversed
     // (docs/hardware.md, commissioning step 5).
-    let arm = SimulatedArm::new(SimOptions {
-        seed: 11,
-        ..SimOptions::default()
-    });
-    let emulator = Emulator::start(
-        "127.0.0.1:0".parse().unwrap(),
-        arm,
-        wiring(),
-        LinkFaults::default(),
-    )
-    .unwrap();
     let mut wrong = wiring();
     wrong.joint[1].analog_out_invert = true;
-    let driver = MesaArm::connect(emulator.address(), wrong, &IoConfig::puma560()).unwrap();
-    let mut servo = ServoLoop::new(
-        driver,
-        Model::puma560(),
-        &IoConfig::puma560(),
-        AnyController::by_name("pd-gravity").unwrap(),
-        ServoConfig::default(),
-    )
-    .unwrap();
+    let (emulator, mut servo) = through_card(wiring(), wrong);
     let _ = servo.calibrate(CalibrationOptions::default());
     assert!(servo.state().is_fault(), "{:?}", servo.state());
     let reason = fault_of(&servo);
