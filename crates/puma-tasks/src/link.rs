@@ -97,6 +97,24 @@ impl<C: ControllerSet + From<AnyController>> LocalArm<C> {
         }
     }
 
+    /// Waits (at most the command timeout) until the published status satisfies `done`.
+    fn wait_for_state(&self, done: impl Fn(&puma_servo::Status) -> bool) -> Result<(), TaskError> {
+        let started = Instant::now();
+        while !done(&self.status()) {
+            if lock(&self.thread).as_ref().is_none_or(|t| !t.is_running()) {
+                return Err(TaskError::link("the servo loop is not running"));
+            }
+            if started.elapsed() > COMMAND_TIMEOUT {
+                return Err(TaskError::link(format!(
+                    "the servo loop did not publish its new state within {} s",
+                    COMMAND_TIMEOUT.as_secs()
+                )));
+            }
+            std::thread::sleep(Duration::from_micros(200));
+        }
+        Ok(())
+    }
+
     /// Sends a command and waits until the loop has taken it; a refusal is an error.
     pub fn command(&self, command: Command<C>) -> Result<(), TaskError> {
         // One sender at a time, so that the counters below describe this command.
@@ -249,6 +267,10 @@ impl<C: ControllerSet + From<AnyController>> LocalArm<C> {
                 loop {
                     let outcome = lock(&self.handle).take_calibration();
                     if let Some(outcome) = outcome {
+                        // The loop hands the outcome over inside its tick and publishes that
+                        // tick's status after it: the reply waits for the status that shows
+                        // the calibration over, so a task sent next sees the arm holding.
+                        self.wait_for_state(|s| s.state != puma_servo::ServoState::Calibrating)?;
                         return match outcome {
                             Ok(report) => {
                                 let summary = CalibrationSummary {
