@@ -1,8 +1,9 @@
-//! `puma calibrate`: the VAL-II power-on calibration on the simulated arm, run in the servo loop
-//! under the safety supervisor (as every motion of the arm).
+//! `puma calibrate`: the VAL-II power-on calibration of the arm (`--io`: the simulated one by
+//! default), run in the servo loop under the safety supervisor (as every motion of the arm).
 
 use puma_control::AnyController;
-use puma_hw::{ArmIo, CalibrationError, CalibrationOptions, N_JOINTS};
+use puma_experiment::arm::{Arm, IoSelection};
+use puma_hw::{ArmIo, CalibrationError, CalibrationOptions, Conversion, N_JOINTS};
 use puma_model::{ArmParams, JointVector, Model};
 use puma_servo::{ServoConfig, ServoLoop};
 use puma_sim::{FaultSpec, Pacing, SimOptions};
@@ -22,14 +23,18 @@ pub struct CalibrateArgs {
     pub joints: Vec<usize>,
     /// Pace the simulation to the wall clock.
     pub realtime: bool,
+    /// Which arm (`--io`).
+    pub io: IoSelection,
     /// JSON output.
     pub json: bool,
 }
 
-/// Runs the calibration of `model`'s loop on the simulated arm `plant`; returns whether every
+/// Runs the calibration of `model`'s loop on the arm `--io` names (`plant` where simulated); returns whether every
 /// selected joint was calibrated.
 pub fn run(model: &Model, plant: &ArmParams, args: &CalibrateArgs) -> anyhow::Result<bool> {
-    let arm = arm_setup::simulated_arm(
+    let loop_io = arm_setup::loop_io(model)?;
+    let arm = Arm::open(
+        &args.io,
         plant,
         SimOptions {
             seed: args.seed,
@@ -41,6 +46,7 @@ pub fn run(model: &Model, plant: &ArmParams, args: &CalibrateArgs) -> anyhow::Re
             faults: args.faults.clone(),
             ..SimOptions::default()
         },
+        &loop_io,
     )?;
     // Where the loop's joint zeros are on the plant, in the plant's joint angles: the offsets a
     // perfect calibration finds are the plant's own (counts at its zeros) moved by the counts
@@ -65,7 +71,7 @@ pub fn run(model: &Model, plant: &ArmParams, args: &CalibrateArgs) -> anyhow::Re
     let mut servo = ServoLoop::new(
         arm,
         model.clone(),
-        &arm_setup::loop_io(model)?,
+        &loop_io,
         AnyController::by_name("pd-gravity").expect("built-in controller"),
         ServoConfig {
             realtime: args.realtime,
@@ -81,18 +87,23 @@ pub fn run(model: &Model, plant: &ArmParams, args: &CalibrateArgs) -> anyhow::Re
     let ok;
     match outcome {
         Ok(report) => {
+            // The arm is at rest: its counters now and its truth (behind an emulated card, as of
+            // the card's sample for this read) describe the same instant.
             let inputs = arm.read_inputs()?;
             let mut bank = report.encoders.clone();
-            let counts_per_rad = arm.conversion().counts_per_joint_rad;
-            let truth = match bank.update(&inputs.encoder_counts, 1.0) {
-                Ok(ext) => {
-                    let at_plant_zeros = arm.true_offsets(&ext);
+            let counts_per_rad =
+                Conversion::new(&arm_setup::loop_io(&plant_model)?).counts_per_joint_rad;
+            let truth = match (bank.update(&inputs.encoder_counts, 1.0), arm.true_counts()) {
+                (Ok(ext), Some(true_counts)) => {
                     Some(std::array::from_fn::<i64, N_JOINTS, _>(|i| {
-                        at_plant_zeros[i]
+                        // The offset a perfect calibration finds at the plant's zeros, moved to the
+                        // loop's.
+                        ext[i] - true_counts[i]
                             + (loop_zero_on_plant[i] * counts_per_rad[i]).round() as i64
                     }))
                 }
-                Err(_) => None,
+                // A real card: nothing to compare with.
+                _ => None,
             };
             ok = report.all_ok();
             for (i, result) in report.joints.iter().enumerate() {
@@ -126,7 +137,13 @@ pub fn run(model: &Model, plant: &ArmParams, args: &CalibrateArgs) -> anyhow::Re
         return Ok(ok);
     }
     println!(
-        "calibration of the simulated arm (seed {}{})",
+        "calibration of {} (seed {}{})",
+        match &args.io {
+            IoSelection::Sim => "the simulated arm".to_string(),
+            IoSelection::MesaEmulator { .. } =>
+                "the simulated arm through the emulated 7I97T".into(),
+            IoSelection::Mesa { address, .. } => format!("the arm on the 7I97T at {address}"),
+        },
         args.seed,
         if args.faults.is_empty() {
             String::new()

@@ -103,7 +103,8 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Run the VAL-II power-on calibration (potentiometers and index pulses) on the simulated arm.
+    /// Run the VAL-II power-on calibration (potentiometers and index pulses) on the arm (`--io`;
+    /// the simulated one by default).
     Calibrate {
         /// Seed of the simulated arm's power-on state.
         #[arg(long, default_value_t = 1)]
@@ -122,6 +123,8 @@ enum Command {
         /// Pace the simulation to the wall clock.
         #[arg(long)]
         realtime: bool,
+        #[arg(long, default_value = "sim", value_parser = parse_io, help = IO_HELP)]
+        io: puma_experiment::arm::IoSelection,
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
@@ -375,6 +378,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             sequential,
             joints,
             realtime,
+            io,
             json,
         } => {
             let ok = calibrate_cmd::run(
@@ -386,6 +390,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     sequential,
                     joints,
                     realtime,
+                    io,
                     json,
                 },
             )?;
@@ -610,6 +615,9 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     }
     Ok(ExitCode::SUCCESS)
 }
+
+/// `--io`'s help, on every command that drives the arm.
+pub(crate) const IO_HELP: &str = "Which arm: `sim` (the simulated arm, default), `mesa:ADDRESS[,wiring=FILE]` (a Mesa 7I97T at that IP address, wired as the file says; the sample wiring without one) or `mesa-emulator[,wiring=FILE]` (the card emulated on loopback with the simulated arm behind it: the real driver over UDP)";
 
 pub(crate) fn parse_io(text: &str) -> Result<puma_experiment::arm::IoSelection, String> {
     text.parse()

@@ -7,6 +7,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use puma_control::AnyController;
+use puma_experiment::arm::{Arm, IoSelection};
 use puma_model::{ArmParams, Model};
 use puma_net::{
     open_session, CameraSubscriber, ControlNode, Keys, NetOptions, PlannerNode, RemoteArm, TaskNode,
@@ -39,6 +40,8 @@ pub struct NetArgs {
 /// The control node's arm and loop.
 #[derive(clap::Args, Debug, Clone)]
 pub struct ControlArgs {
+    #[arg(long, default_value = "sim", value_parser = crate::parse_io, help = crate::IO_HELP)]
+    pub io: IoSelection,
     /// Servo rate (Hz).
     #[arg(long, default_value_t = 1000.0)]
     pub rate: f64,
@@ -241,8 +244,21 @@ fn start_arm(
         .map_err(|e| anyhow::anyhow!("--controller: {e}"))?;
     let tool = load_tool(args.tool.as_deref())?;
     let scene = puma_sim::Scene::load(&args.scene).map_err(|e| anyhow::anyhow!("--scene: {e}"))?;
+    if let (IoSelection::Mesa { .. } | IoSelection::MesaEmulator { .. }, Some(t)) =
+        (&args.io, tool.as_ref().filter(|t| t.sensor.is_some()))
+    {
+        anyhow::bail!(
+            "--tool {}: its wrist force/torque sensor is read by the simulated arm, and --io {:?} \
+             has no sensor driver beside the card: use --io sim, or a tool without a sensor",
+            t.name,
+            args.io
+        );
+    }
     let model = &with_tool(model, tool.as_ref());
-    let mut arm = puma_experiment::setup::simulated_arm(
+    let loop_io = puma_experiment::setup::loop_io(model)?;
+    let cameras = !camera_specs(args)?.is_empty();
+    let (arm, truth) = Arm::open_tapped(
+        &args.io,
         plant,
         SimOptions {
             seed: args.seed,
@@ -252,9 +268,17 @@ fn start_arm(
             scene,
             ..SimOptions::default()
         },
+        &loop_io,
+        cameras.then_some(crate::camera_node::TRUTH_TAP_CAPACITY),
     )?;
-    let truth = (!camera_specs(args)?.is_empty())
-        .then(|| arm.tap_truth(crate::camera_node::TRUTH_TAP_CAPACITY));
+    if cameras && truth.is_none() {
+        eprintln!(
+            "puma: no simulated cameras in this process: they picture the simulated arm, and \
+             --io {:?} is a real one (`puma node camera` pictures the arm from its published \
+             state; --cameras none says this)",
+            args.io
+        );
+    }
     let config = ServoConfig {
         rate_hz: args.rate,
         realtime: true,
@@ -269,14 +293,8 @@ fn start_arm(
         },
         ..ServoConfig::default()
     };
-    let servo = ServoLoop::new(
-        arm,
-        model.clone(),
-        &puma_experiment::setup::loop_io(model)?,
-        controller,
-        config,
-    )
-    .context("starting the servo loop")?;
+    let servo = ServoLoop::new(arm, model.clone(), &loop_io, controller, config)
+        .context("starting the servo loop")?;
     let (thread, handle, status) = ServoThread::spawn(
         servo,
         ThreadOptions {

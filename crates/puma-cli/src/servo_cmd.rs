@@ -19,11 +19,7 @@ use puma_experiment::setup as arm_setup;
 /// Options every command that moves the arm takes.
 #[derive(Debug, Clone, clap::Args)]
 pub struct ArmArgs {
-    /// The arm: `sim` (the simulated arm), `mesa:ADDRESS[,wiring=FILE]` (a Mesa 7I97T card at
-    /// that IP address, wired as the file says; the sample wiring without one) or
-    /// `mesa-emulator[,wiring=FILE]` (the card emulated on loopback with the simulated arm
-    /// behind it: the real driver over UDP).
-    #[arg(long, default_value = "sim", value_parser = crate::parse_io)]
+    #[arg(long, default_value = "sim", value_parser = crate::parse_io, help = crate::IO_HELP)]
     pub io: IoSelection,
     /// Seed of the simulated arm's power-on state.
     #[arg(long, default_value_t = 1)]

@@ -850,6 +850,67 @@ fn a_fault_during_a_waiting_move_is_answered_at_once_with_the_fault() {
     );
 }
 
+/// `puma serve --io mesa-emulator`: the served arm is the simulated one behind the emulated
+/// 7I97T, every tick over UDP through the real driver; calibration (the 7I73's pots, the
+/// card's index latches) and a move through the task API work as on the simulated arm.
+#[test]
+fn puma_serve_drives_the_arm_through_the_emulated_card() {
+    let _h = harness();
+    let (endpoint, _serve) = serve(
+        "puma serve --io mesa-emulator",
+        &["--io", "mesa-emulator", "--controller", "ct"],
+    );
+    let s = session(std::slice::from_ref(&endpoint), None);
+    let watch = StateWatch::new(&s, "puma560");
+    let calibrated = task_when_up(&s, "calibrate", json!({}), 120);
+    assert_eq!(calibrated["ok"], true, "{calibrated}");
+    let before = watch.wait_for("holding", Duration::from_secs(10), |v| {
+        v["state"] == "holding"
+    });
+    let goal = [0.3, 0.0, 0.4, 0.2, -0.3, 0.5];
+    let moved = task(
+        &s,
+        "move",
+        json!({"joint_rad": goal, "duration_s": 3.0}),
+        120,
+    );
+    assert_eq!(moved["ok"], true, "{moved}");
+    assert_eq!(moved["evaluation"]["success"], true, "{moved}");
+    // Holding at the goal, as measured through the card's encoders: the setpoint is the goal,
+    // the arm within the PUMA's static friction of it (CT without an integral holds where
+    // stiction stops it, tens of mrad at most), having come from where it powered on.
+    let held = watch.wait_for("holding after the move", Duration::from_secs(10), |v| {
+        v["state"] == "holding"
+    });
+    for j in 0..6 {
+        let q = held["q_rad"][j].as_f64().unwrap();
+        let q_des = held["q_des_rad"][j].as_f64().unwrap();
+        assert!(
+            (q_des - goal[j]).abs() < 1e-9,
+            "joint {}: setpoint {q_des}",
+            j + 1
+        );
+        assert!(
+            (q - goal[j]).abs() < 0.03,
+            "joint {}: {q} rad, goal {}; {held}",
+            j + 1,
+            goal[j]
+        );
+        let start = before["q_rad"][j].as_f64().unwrap();
+        assert!(
+            (start - goal[j]).abs() > 0.1,
+            "joint {}: started at {start}",
+            j + 1
+        );
+        let reported = moved["evaluation"]["final_error_rad"][j].as_f64().unwrap();
+        assert!(
+            (reported - (goal[j] - q)).abs() < 2e-3,
+            "joint {}: {moved}",
+            j + 1
+        );
+    }
+}
+
 /// `puma serve`'s simulated cameras on the network: the `fixed` camera sees the tag on the
 /// table from power-on; its detections arrive every frame in the documented form, stamped
 /// `frame / 30 s` on the arm's clock; its images arrive at a lower rate with the same frame

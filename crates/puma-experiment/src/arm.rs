@@ -11,7 +11,7 @@ use puma_mesa::driver::MesaArm;
 use puma_mesa::wiring::Wiring;
 use puma_mesa_emu::{Emulator, LinkFaults};
 use puma_model::ArmParams;
-use puma_sim::{Pacing, SimOptions, SimulatedArm};
+use puma_sim::{Pacing, SimOptions, SimulatedArm, TruthSample};
 use std::net::{IpAddr, SocketAddr};
 use std::path::PathBuf;
 
@@ -120,11 +120,32 @@ impl Arm {
     pub fn open(
         selection: &IoSelection,
         plant: &ArmParams,
-        mut options: SimOptions,
+        options: SimOptions,
         loop_io: &IoConfig,
     ) -> anyhow::Result<Arm> {
+        Self::open_tapped(selection, plant, options, loop_io, None).map(|(arm, _)| arm)
+    }
+
+    /// As [`Arm::open`], with the simulated arm's truth tapped ([`SimulatedArm::tap_truth`],
+    /// a ring of `truth_capacity` samples) where there is a simulated arm: what simulated
+    /// cameras picture. A real card has none (`None`).
+    pub fn open_tapped(
+        selection: &IoSelection,
+        plant: &ArmParams,
+        mut options: SimOptions,
+        loop_io: &IoConfig,
+        truth_capacity: Option<usize>,
+    ) -> anyhow::Result<(Arm, Option<rtrb::Consumer<TruthSample>>)> {
+        let simulated = |options: SimOptions| -> anyhow::Result<_> {
+            let mut arm = simulated_arm(plant, options)?;
+            let truth = truth_capacity.map(|n| arm.tap_truth(n));
+            Ok((arm, truth))
+        };
         match selection {
-            IoSelection::Sim => Ok(Arm::Sim(Box::new(simulated_arm(plant, options)?))),
+            IoSelection::Sim => {
+                let (arm, truth) = simulated(options)?;
+                Ok((Arm::Sim(Box::new(arm)), truth))
+            }
             IoSelection::Mesa { address, .. } => {
                 if !options.faults.is_empty() {
                     bail!("--inject: faults are injected into the simulated arm; --io {selection:?} has none");
@@ -132,27 +153,30 @@ impl Arm {
                 let wiring = selection.wiring()?;
                 let driver = MesaArm::connect(*address, wiring, loop_io)
                     .with_context(|| format!("--io mesa:{address}"))?;
-                Ok(Arm::Mesa(Box::new(MesaRig {
+                let rig = MesaRig {
                     driver,
                     emulator: None,
-                })))
+                };
+                Ok((Arm::Mesa(Box::new(rig)), None))
             }
             IoSelection::MesaEmulator { .. } => {
                 let wiring = selection.wiring()?;
                 options.pacing = Pacing::AsFastAsPossible;
+                let (arm, truth) = simulated(options)?;
                 let emulator = Emulator::start(
                     "127.0.0.1:0".parse().expect("a socket address"),
-                    simulated_arm(plant, options)?,
+                    arm,
                     wiring.clone(),
                     LinkFaults::default(),
                 )
                 .context("--io mesa-emulator: starting the emulated card")?;
                 let driver = MesaArm::connect(emulator.address(), wiring, loop_io)
                     .context("--io mesa-emulator: the driver against the emulated card")?;
-                Ok(Arm::Mesa(Box::new(MesaRig {
+                let rig = MesaRig {
                     driver,
                     emulator: Some(emulator),
-                })))
+                };
+                Ok((Arm::Mesa(Box::new(rig)), truth))
             }
         }
     }
@@ -178,6 +202,15 @@ impl Arm {
         match self {
             Arm::Sim(a) => Some(a.true_q().into()),
             Arm::Mesa(m) => m.emulator.as_ref().map(|e| e.status().true_q_rad),
+        }
+    }
+
+    /// The arm's true encoder counts from its joint zeros, where it is simulated: behind the
+    /// emulator, as of the card's last input sample (read the arm's inputs first, at rest).
+    pub fn true_counts(&self) -> Option<[i64; 6]> {
+        match self {
+            Arm::Sim(a) => Some(std::array::from_fn(|i| a.true_counts(i))),
+            Arm::Mesa(m) => m.emulator.as_ref().map(|e| e.status().true_counts),
         }
     }
 }

@@ -53,6 +53,10 @@ pub struct EmulatorStatus {
     pub arm_outputs: puma_hw::RawOutputs,
     /// The arm's true joint angles (rad).
     pub true_q_rad: [f64; 6],
+    /// The arm's true encoder counts from its joint zeros ([`SimulatedArm::true_counts`]), at
+    /// the instant the card last took its inputs in: what a perfect calibration measures
+    /// against.
+    pub true_counts: [i64; 6],
     /// The arm's time (s).
     pub arm_time_s: f64,
 }
@@ -211,6 +215,7 @@ fn serve(
         s.arm_inputs = *side.last_inputs();
         s.arm_outputs = *side.last_outputs();
         s.true_q_rad = side.arm().true_q().into();
+        s.true_counts = std::array::from_fn(|i| side.arm().true_counts(i));
         s.arm_time_s = now_ns as f64 * 1e-9;
         if let Ok(mut shared) = status.lock() {
             *shared = s;

@@ -353,7 +353,7 @@ fn a_card_without_what_the_arm_needs_is_refused_at_start_with_the_reason() {
         matches!(
             e,
             StartError::Discovery {
-                source: DiscoveryError::Missing {
+                reason: DiscoveryError::Missing {
                     function: "pwmgen",
                     needed: 6,
                     found: 4

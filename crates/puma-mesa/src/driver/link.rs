@@ -52,7 +52,7 @@ pub enum LinkError {
         waited_us: u64,
     },
     /// A datagram could not be built.
-    #[error("{0}")]
+    #[error(transparent)]
     Protocol(#[from] Lbp16Error),
 }
 

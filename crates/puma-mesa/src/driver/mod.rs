@@ -10,6 +10,7 @@
 //! [`RawInputs::card_watchdog_bitten`] until the supervisor's reset calls
 //! [`ArmIo::reset_fault`].
 
+mod card_clock;
 pub mod link;
 pub mod remote;
 
@@ -21,6 +22,7 @@ use crate::idrom::{
 use crate::lbp16::{Command, Datagram, ElementSize, Lbp16Error, ReadSlot, Space, UDP_PORT};
 use crate::pwm;
 use crate::wiring::{CardSettings, Wiring};
+use card_clock::CardClock;
 use link::{Link, LinkError, LinkStats, Sequence};
 use puma_hw::{
     ArmIo, Conversion, CycleClock, IoConfig, IoError, RawInputs, RawOutputs, WallClock, N_JOINTS,
@@ -34,7 +36,7 @@ use thiserror::Error;
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum StartError {
     /// The link failed.
-    #[error("{0}")]
+    #[error(transparent)]
     Link(#[from] LinkError),
     /// The card is not a 7I97(T).
     #[error("the card at {card} is {name:?}, not a 7I97T")]
@@ -45,15 +47,15 @@ pub enum StartError {
         name: String,
     },
     /// Its firmware cannot drive the arm.
-    #[error("the card at {card}: {source}")]
+    #[error("the card at {card}: {reason}")]
     Discovery {
         /// The card.
         card: SocketAddr,
-        /// Why.
-        source: DiscoveryError,
+        /// Why (in the message, not a separate source: one line says it once).
+        reason: DiscoveryError,
     },
     /// The 7I73.
-    #[error("{0}")]
+    #[error(transparent)]
     Remote(#[from] RemoteError),
     /// The PWM frequency cannot be set on this card's clock.
     #[error("PWM frequency {frequency_hz} Hz: not reachable with 9-12 bit PWM on a {clock_high_hz} Hz clock")]
@@ -64,7 +66,7 @@ pub enum StartError {
         clock_high_hz: u32,
     },
     /// A datagram could not be built.
-    #[error("{0}")]
+    #[error(transparent)]
     Protocol(#[from] Lbp16Error),
 }
 
@@ -75,6 +77,7 @@ struct ReadSlots {
     controls: ReadSlot,
     inputs: ReadSlot,
     watchdog: ReadSlot,
+    timestamp: ReadSlot,
     remote: ReadSlot,
     sequence: Sequence,
 }
@@ -94,6 +97,7 @@ pub struct MesaArm {
     slots: ReadSlots,
     write: Datagram,
     clock: WallClock,
+    card_clock: CardClock,
     last: RawInputs,
     /// Index latched since the loop last cleared it, and the count there.
     latched: [Option<u32>; N_JOINTS],
@@ -136,14 +140,14 @@ impl MesaArm {
         }
         let idrom = read_idrom(&mut link).map_err(|e| match e {
             ReadIdromError::Link(l) => StartError::Link(l),
-            ReadIdromError::Discovery(source) => StartError::Discovery { card, source },
+            ReadIdromError::Discovery(reason) => StartError::Discovery { card, reason },
         })?;
         let needs = wiring.needs();
         let layout =
-            discover(&idrom, &needs).map_err(|source| StartError::Discovery { card, source })?;
+            discover(&idrom, &needs).map_err(|reason| StartError::Discovery { card, reason })?;
         let inmux_control = read_word(&mut link, layout.inmux.register(inmux::REG_CONTROL, 0))?;
         check_inputs(inmux_control, &needs)
-            .map_err(|source| StartError::Discovery { card, source })?;
+            .map_err(|reason| StartError::Discovery { card, reason })?;
         let (dds, pwm_bits) = pwm::rate_dds(wiring.card.pwm_frequency_hz, layout.clock_high_hz)
             .ok_or(StartError::PwmFrequency {
                 frequency_hz: wiring.card.pwm_frequency_hz,
@@ -153,7 +157,7 @@ impl MesaArm {
         setup_modules(&mut link, &layout, &idrom, dds, pwm_bits, dither, &wiring)?;
         let port = layout.sserial.ok_or(StartError::Discovery {
             card,
-            source: DiscoveryError::Missing {
+            reason: DiscoveryError::Missing {
                 function: "smart serial",
                 needed: 1,
                 found: 0,
@@ -183,6 +187,7 @@ impl MesaArm {
             slots,
             write: Datagram::new(),
             clock: WallClock::new(),
+            card_clock: CardClock::new(layout.clock_low_hz, timestamp_divider(&layout)),
             last: RawInputs::default(),
             latched: [None; N_JOINTS],
             // The set-up armed every latch.
@@ -243,8 +248,11 @@ impl MesaArm {
         let bitten = word(s.watchdog, 0) & watchdog::STATUS_BITTEN != 0;
         self.bitten |= bitten;
         let mut inputs = RawInputs {
-            // Stamped when the request left: the card samples as it executes it.
-            timestamp_ns: self.clock.ns_at(self.link.last_read_sent),
+            // When the card sampled, on its own clock, kept on the host's (card_clock.rs).
+            timestamp_ns: self.card_clock.stamp(
+                word(s.timestamp, 0) as u16,
+                self.clock.ns_at(self.link.last_read_sent),
+            ),
             card_watchdog_bitten: bitten,
             ..RawInputs::default()
         };
@@ -417,7 +425,7 @@ fn setup_modules(
     // (encoder.c L159-184, L258-262, L707).
     d.write_registers(
         l.encoders.register(encoder::REG_TIMESTAMP_DIV, 0),
-        &[l.clock_low_hz / 2_000_000 - 2],
+        &[timestamp_divider(l)],
     )?;
     d.write_registers(
         l.encoders.register(encoder::REG_FILTER_RATE, 0),
@@ -475,12 +483,19 @@ fn write_directions(link: &mut Link, l: &CardLayout, idrom: &Idrom) -> Result<()
 }
 
 /// The tick's read datagram, built once (only its read counter changes).
+/// TSDiv for the encoders' 2 MHz timestamp count, LinuxCNC's default (`encoder.c` L258-262).
+fn timestamp_divider(l: &CardLayout) -> u32 {
+    l.clock_low_hz / 2_000_000 - 2
+}
+
 fn build_read(l: &CardLayout, remote: &Remote) -> Result<(Datagram, ReadSlots), Lbp16Error> {
     let mut d = Datagram::new();
     let counters = d.read_registers(l.encoders.register(encoder::REG_COUNTER, 0), 6)?;
     let controls = d.read_registers(l.encoders.register(encoder::REG_LATCH_CONTROL, 0), 6)?;
     let inputs = d.read_registers(l.inmux.register(inmux::REG_FILTERED, 0), 1)?;
     let watchdog = d.read_registers(l.watchdog.register(watchdog::REG_STATUS, 0), 1)?;
+    // When the card sampled (card_clock.rs).
+    let timestamp = d.read_registers(l.encoders.register(encoder::REG_TIMESTAMP_COUNT, 0), 1)?;
     // The 7I73: command and data registers, then the channel's interface registers.
     let p = remote.port;
     let cmd = d.read_registers(p.register(hostmot2::sserial::REG_COMMAND, 0), 1)?;
@@ -501,6 +516,7 @@ fn build_read(l: &CardLayout, remote: &Remote) -> Result<(Datagram, ReadSlots), 
             controls,
             inputs,
             watchdog,
+            timestamp,
             remote: remote_slot,
             sequence,
         },

@@ -23,7 +23,7 @@ const POLL: Duration = Duration::from_millis(50);
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum RemoteError {
     /// The link failed.
-    #[error("{0}")]
+    #[error(transparent)]
     Link(#[from] LinkError),
     /// A command did not complete.
     #[error("smart serial: command 0x{command:04X} not done after {waited_ms} ms")]
