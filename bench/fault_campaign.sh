@@ -9,15 +9,30 @@
 # rule: an obstacle that stops a slow joint held by stiction is, to any model, friction); such
 # runs are listed. Prints a summary table; exits non-zero if any run is not safe. Needs cargo
 # and python3 (the machine has both).
+#
+#   bench/fault_campaign.sh [--io IO] [--repeats N]
+#
+# --io runs every case on that arm (`mesa-emulator`: through the emulated 7I97T over UDP, in wall
+# time, about 9 s a run); --repeats is the number of seeded times per fault, joint and
+# controller (3 by default; the same times' first N as with 3).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+IO=sim
+REPEATS=3
+while [ $# -gt 0 ]; do
+    case "$1" in
+        --io) IO="$2"; shift 2 ;;
+        --repeats) REPEATS="$2"; shift 2 ;;
+        *) echo "usage: $0 [--io IO] [--repeats N]" >&2; exit 2 ;;
+    esac
+done
 cargo build --release -p puma-cli >&2
 PUMA=target/release/puma
 OUT=$(mktemp -d)
 trap 'rm -rf "$OUT"' EXIT
-python3 - "$PUMA" "$OUT" <<'PY'
+python3 - "$PUMA" "$OUT" "$IO" "$REPEATS" <<'PY'
 import json, random, subprocess, sys, csv, collections
-puma, out = sys.argv[1], sys.argv[2]
+puma, out, io, repeats = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
 rng = random.Random(560)
 kinds = ["encoder-stuck", "encoder-jump", "pot-open", "amp-fault", "dac-stuck",
          "power-loss", "estop", "collision", "index-missing"]
@@ -27,11 +42,13 @@ table = collections.defaultdict(lambda: [0, 0, set()])
 for kind in kinds:
     for joint in (range(1, 7) if per_joint(kind) else [None]):
         for controller in ("pd", "ct", "ct-full"):
-            for _ in range(3):
+            for r in range(3):
                 t = rng.uniform(3.0, 7.5)
+                if r >= repeats:
+                    continue
                 spec = f"{kind}:{joint}@{t:.3f}" if joint else f"{kind}@{t:.3f}"
                 log = f"{out}/{runs}"
-                p = subprocess.run([puma, "servo-stats", "--motion", "--seconds", "6",
+                p = subprocess.run([puma, "servo-stats", "--io", io, "--motion", "--seconds", "6",
                                     "--controller", controller, "--inject", spec,
                                     "--log", log, "--json"],
                                    capture_output=True, text=True, timeout=300)
@@ -74,7 +91,7 @@ for kind in kinds:
                 else:
                     row[1] += 1
                 subprocess.run(["rm", "-rf", log])
-print(f"fault campaign through the command line: {runs} runs, {runs - len(unsafe)} safe")
+print(f"fault campaign through the command line (--io {io}): {runs} runs, {runs - len(unsafe)} safe")
 print("| fault | runs | safe | causes named |")
 print("|---|---|---|---|")
 for kind in kinds:

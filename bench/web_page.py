@@ -47,8 +47,11 @@ def main():
     options.binary_location = "/usr/bin/chromium"
     driver = webdriver.Chrome(service=Service("/usr/bin/chromedriver"), options=options)
     try:
-        ready = []
+        ready, steps = [], []
         for _ in range(5):
+            # A fresh tab each time: reloading the page over itself would count the old page's
+            # teardown (its WebGL context) too.
+            driver.get("about:blank")
             driver.get(args.url)
             deadline = time.monotonic() + 30
             value = None
@@ -56,6 +59,16 @@ def main():
                 time.sleep(0.02)
                 value = driver.execute_script("return window.puma && window.puma.readyMs")
             ready.append(value)
+            # Where the load's time went: the navigation's own steps and the page's marks.
+            steps.append(driver.execute_script(
+                "const n = performance.getEntriesByType('navigation')[0];"
+                "const m = Object.fromEntries(performance.getEntriesByType('mark')"
+                "  .map((e) => [e.name, e.startTime]));"
+                "const js = performance.getEntriesByType('resource')"
+                "  .filter((r) => r.name.endsWith('.js')).map((r) => r.responseEnd);"
+                "return Object.assign({response_end: n.responseEnd,"
+                "  scripts_fetched: Math.max(...js),"
+                "  dom_content_loaded: n.domContentLoadedEventStart}, m);"))
         assert task(args.url, "calibrate", {})["ok"]
         stop = threading.Event()
         a = [0.0, -0.6, 0.6, 0.0, 0.5, 0.0]
@@ -87,6 +100,11 @@ def main():
         print(json.dumps({
             "ready_ms": [round(r, 1) for r in ready],
             "ready_median_ms": round(statistics.median(ready), 1),
+            # Each step's median time since the navigation began (ms).
+            "ready_steps_median_ms": {
+                k: round(statistics.median(s[k] for s in steps if k in s), 1)
+                for k in steps[0]
+            },
             "states": n,
             "states_per_s": round(n / (wall1 - wall0), 1),
             # From the state's publication to its arrival in the page, and to the paint that

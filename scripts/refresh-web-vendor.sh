@@ -1,14 +1,17 @@
 #!/usr/bin/env bash
 # Refreshes the web page's JavaScript libraries in crates/puma-web/assets/vendor from the npm
 # registry, at the versions pinned below (change them here, run this, look at the page, commit).
-# Only the files the page loads are kept, each library with its licence; VERSIONS records what
-# came from where. Needs npm and tar.
+# The 3D view's libraries (three.js, its OrbitControls, urdf-loader) are bundled by esbuild into
+# one minified module of only what scripts/web-vendor-entry.js names; uPlot's own minified build
+# is kept as it comes. Each library's licence is kept; VERSIONS records what came from where.
+# Needs npm, node and tar (the page itself needs no build step: the output is committed).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 THREE=0.188.0
 URDF_LOADER=0.13.1
 UPLOT=1.6.32
+ESBUILD=0.28.2
 
 vendor=crates/puma-web/assets/vendor
 work=$(mktemp -d)
@@ -28,21 +31,20 @@ copy() { # package path-in-package
     mkdir -p "$vendor/$1/$(dirname "$2")"
     cp "$work/$1/package/$2" "$vendor/$1/$2"
 }
+# The bundle: the packages where esbuild resolves them, the entry beside them. urdf-loader's
+# mesh loaders (STL, Collada) come along: it refers to them; the arm's URDF has no meshes.
+mkdir -p "$work/node_modules"
+ln -s "$work/three/package" "$work/node_modules/three"
+ln -s "$work/urdf-loader/package" "$work/node_modules/urdf-loader"
+cp scripts/web-vendor-entry.js "$work/entry.js"
+mkdir -p "$vendor"
+(cd "$work" && npx --yes "esbuild@$ESBUILD" entry.js --bundle --format=esm --minify \
+    --legal-comments=eof --outfile=view3d-libs.min.js)
+cp "$work/view3d-libs.min.js" "$vendor/view3d-libs.min.js"
 copy three LICENSE
-copy three build/three.module.js
-copy three build/three.core.js
-copy three examples/jsm/controls/OrbitControls.js
-# urdf-loader imports these loaders (for meshes; the arm's URDF has none, but the module
-# graph must resolve).
-copy three examples/jsm/loaders/STLLoader.js
-copy three examples/jsm/loaders/ColladaLoader.js
-copy three examples/jsm/loaders/TGALoader.js
-copy three examples/jsm/loaders/collada/ColladaParser.js
-copy three examples/jsm/loaders/collada/ColladaComposer.js
-copy urdf-loader src/URDFLoader.js
-copy urdf-loader src/URDFClasses.js
 # The npm package of urdf-loader carries no licence file; its package.json says Apache-2.0
 # (the project's LICENSE: "Copyright 2019 California Institute of Technology").
+mkdir -p "$vendor/urdf-loader"
 {
     echo "urdf-loader $URDF_LOADER (https://github.com/gkjohnson/urdf-loaders), licence: Apache-2.0"
     echo "Copyright 2019 California Institute of Technology"
@@ -60,6 +62,8 @@ copy uplot dist/uPlot.min.css
         integrity=$(npm view "$1@$2" dist.integrity)
         echo "$1 $2 $(node -p "require('$work/$1/package/package.json').license") $integrity"
     done
+    echo "view3d-libs.min.js: three and urdf-loader above, bundled by esbuild $ESBUILD from scripts/web-vendor-entry.js"
+    echo "  sha256 $(sha256sum "$vendor/view3d-libs.min.js" | cut -d' ' -f1)"
 } > "$vendor/VERSIONS"
 echo "refreshed $vendor:"
 cat "$vendor/VERSIONS"

@@ -243,3 +243,31 @@ fn puma_inputs_reads_the_card_with_the_outputs_safe() {
     assert_eq!(card["io"]["emulated"], true);
     assert!(card["errors"].as_array().unwrap().is_empty(), "{card}");
 }
+
+/// `puma calibrate` through the card finds the simulated arm's offsets count for count: the
+/// pots through the 7I73 (12 bits against the I/O file's 4096 codes) only pick the index pulse,
+/// and the index latches' counts are the arm's own.
+#[test]
+fn the_calibration_through_the_card_finds_the_simulated_arms_offsets() {
+    let (code, card, _) = run(
+        &["calibrate", "--io", "mesa-emulator", "--json"],
+        "puma calibrate --io mesa-emulator",
+    );
+    assert_eq!(code, 0, "{card}");
+    let (code, direct, _) = run(&["calibrate", "--json"], "puma calibrate");
+    assert_eq!(code, 0, "{direct}");
+    assert_eq!(card["ok"], true);
+    for j in 0..6 {
+        let (c, d) = (&card["joints"][j], &direct["joints"][j]);
+        assert_eq!(c["joint"], j + 1);
+        assert_eq!(c["offset_counts"], d["offset_counts"], "joint {}", j + 1);
+        assert_eq!(c["index"], d["index"], "joint {}", j + 1);
+        // Against the emulated arm's truth, as the direct run against the simulated arm's.
+        let error = c["error_counts"].as_i64().expect("error_counts through the emulator");
+        assert!(error.abs() <= 1, "joint {}: {c}", j + 1);
+        let pot = c["pot_estimate_rad"].as_f64().unwrap();
+        let pot_direct = d["pot_estimate_rad"].as_f64().unwrap();
+        // Within a few of the 7I73's 2.5 mV codes at the pot (under 0.05 deg at the joint).
+        assert!((pot - pot_direct).abs() < 1e-3, "joint {}: {pot} vs {pot_direct}", j + 1);
+    }
+}

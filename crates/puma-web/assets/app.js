@@ -4,6 +4,9 @@ import { View3d, JOINTS } from './view3d.js';
 import { LivePlot, PlanPlot } from './plots.js';
 import { KnotEditor } from './teach.js';
 
+// Every module of the page has been evaluated (the benchmark's breakdown of the ready time).
+performance.mark('puma-modules-evaluated');
+
 const API_VERSION = 1;
 const $ = (id) => document.getElementById(id);
 const DEG = 180 / Math.PI;
@@ -26,6 +29,8 @@ const torquePlot = new LivePlot($('plot-torque'), 'N m');
 const planPlot = new PlanPlot($('plot-plan'));
 const editor = new KnotEditor(document.querySelector('#knots tbody'), $('knots-frame'), $('knots-interpolation'));
 let lastPlan = null;
+// The session asked for first: its request is out while the rest of the page is set up.
+start();
 
 // ---------------------------------------------------------------- login and start
 async function getJson(url, options = {}) {
@@ -191,7 +196,9 @@ function paint() {
       setBar(`bar-tau-${i}`, s.tau_nm[i], -l.effort, l.effort, s.tau_nm[i].toFixed(1));
     }
   }
-  if (started - lastPlotRedraw > 100) {
+  // The plots once the view is up (or has failed): the first paints are the view's.
+  const viewSettled = stats.readyMs != null || stats.viewError != null;
+  if (viewSettled && started - lastPlotRedraw > 100) {
     errorPlot.redraw();
     torquePlot.redraw();
     lastPlotRedraw = started;
@@ -480,5 +487,3 @@ document.querySelectorAll('.tabs button').forEach((b) => {
     if (b.dataset.tab === 'logs') refreshLogs();
   });
 });
-
-start();

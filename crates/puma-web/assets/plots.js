@@ -13,16 +13,15 @@ function series(unit) {
 function widthOf(el) { return Math.max(240, el.clientWidth || 300); }
 
 /// A plot of six joint signals over a sliding window of arm time.
+/// The data is kept from the first state; the uPlot chart is made at the first redraw (the
+/// page draws its plots once the 3D view is up: building them costs the page's ready time).
 export class LivePlot {
   constructor(el, unit) {
     this.el = el;
+    this.unit = unit;
     this.t = [];
     this.values = COLOURS.map(() => []);
-    this.plot = new uPlot({
-      width: widthOf(el), height: 150, series: series(unit),
-      scales: { x: { time: false } }, legend: { show: true },
-    }, [this.t, ...this.values], el);
-    new ResizeObserver(() => this.plot.setSize({ width: widthOf(el), height: 150 })).observe(el);
+    this.plot = null;
   }
 
   push(tS, six) {
@@ -41,7 +40,18 @@ export class LivePlot {
     }
   }
 
-  redraw() { this.plot.setData([this.t, ...this.values]); }
+  redraw() {
+    if (this.plot == null) {
+      const el = this.el;
+      this.plot = new uPlot({
+        width: widthOf(el), height: 150, series: series(this.unit),
+        scales: { x: { time: false } }, legend: { show: true },
+      }, [this.t, ...this.values], el);
+      new ResizeObserver(() => this.plot.setSize({ width: widthOf(el), height: 150 })).observe(el);
+      return;
+    }
+    this.plot.setData([this.t, ...this.values]);
+  }
 }
 
 /// The plan preview: joint angles (deg) over the path's time.

@@ -1,9 +1,8 @@
 // The 3D view: the arm from its own URDF (the one `puma export urdf` writes), twice: the
 // measured pose solid, the desired pose as a ghost; the flange frame's axes; the table and the
 // targets of the scene. URDF is z-up; the view turns it into three.js's y-up.
-import * as THREE from 'three';
-import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
-import URDFLoader from 'urdf-loader';
+// The libraries come as one bundle of only what this file uses (scripts/web-vendor-entry.js).
+import { three as THREE, OrbitControls, URDFLoader } from './vendor/view3d-libs.min.js';
 
 export const JOINTS = ['joint1', 'joint2', 'joint3', 'joint4', 'joint5', 'joint6'];
 

@@ -7,6 +7,7 @@ Prints one JSON line."""
 import argparse
 import json
 import time
+import urllib.error
 import urllib.request
 
 from selenium import webdriver
@@ -25,12 +26,20 @@ def main():
     args = p.parse_args()
     url = args.url.rstrip("/")
     figures = {}
-    with urllib.request.urlopen(url + "/", timeout=30) as r:
-        page = r.read().decode()
-        assert r.status == 200 and "<title>openpuma</title>" in page, page[:200]
-    with urllib.request.urlopen(url + "/assets/vendor/three/build/three.module.js", timeout=30) as r:
+    # The server may still be starting: its page answers within a minute.
+    deadline = time.monotonic() + 60
+    while True:
+        try:
+            with urllib.request.urlopen(url + "/", timeout=30) as r:
+                page = r.read().decode()
+                break
+        except urllib.error.URLError:
+            assert time.monotonic() < deadline, f"{url} did not answer within 60 s"
+            time.sleep(0.1)
+    assert r.status == 200 and "<title>openpuma</title>" in page, page[:200]
+    with urllib.request.urlopen(url + "/assets/vendor/view3d-libs.min.js", timeout=30) as r:
         assert r.headers.get("Content-Type").startswith("text/javascript")
-        figures["three_bytes"] = len(r.read())
+        figures["view3d_libs_bytes"] = len(r.read())
     with urllib.request.urlopen(url + "/api/session", timeout=30) as r:
         session = json.loads(r.read())
     assert session["access_control"] is False and session["role"] == "operator", session
@@ -46,11 +55,16 @@ def main():
     with websockets.sync.client.connect(url.replace("http://", "ws://") + "/ws") as ws:
         hello = json.loads(ws.recv(timeout=10))
         assert hello["type"] == "hello" and hello["client_id"].startswith("web-"), hello
+        # Holding after the calibration: the socket's first state may be one published before
+        # the reply (the state goes out at 100 Hz, the reply by another path).
+        deadline = time.monotonic() + 5
         while True:
             m = json.loads(ws.recv(timeout=10))
-            if m["type"] == "state":
+            if m["type"] == "state" and m["state"]["state"] == "holding":
                 break
-        assert m["state"]["state"] == "holding", m["state"]["state"]
+            assert m["type"] != "state" or m["state"]["state"] == "calibrating", m["state"]["state"]
+            assert time.monotonic() < deadline, "not holding 5 s after the calibration's reply"
+
         # The injected amplifier fault (joint 2).
         deadline = time.monotonic() + 120
         while m["type"] != "state" or m["state"]["state"] != "fault":
