@@ -263,11 +263,17 @@ fn the_calibration_through_the_card_finds_the_simulated_arms_offsets() {
         assert_eq!(c["offset_counts"], d["offset_counts"], "joint {}", j + 1);
         assert_eq!(c["index"], d["index"], "joint {}", j + 1);
         // Against the emulated arm's truth, as the direct run against the simulated arm's.
-        let error = c["error_counts"].as_i64().expect("error_counts through the emulator");
+        let error = c["error_counts"]
+            .as_i64()
+            .expect("error_counts through the emulator");
         assert!(error.abs() <= 1, "joint {}: {c}", j + 1);
         let pot = c["pot_estimate_rad"].as_f64().unwrap();
         let pot_direct = d["pot_estimate_rad"].as_f64().unwrap();
         // Within a few of the 7I73's 2.5 mV codes at the pot (under 0.05 deg at the joint).
-        assert!((pot - pot_direct).abs() < 1e-3, "joint {}: {pot} vs {pot_direct}", j + 1);
+        assert!(
+            (pot - pot_direct).abs() < 1e-3,
+            "joint {}: {pot} vs {pot_direct}",
+            j + 1
+        );
     }
 }

@@ -68,6 +68,15 @@ impl TickClock {
 
     /// Records the start of a tick: its lateness (us) and whether it was a miss.
     pub fn start_tick(&mut self, arm: &impl CycleClock, tick_start: Instant) -> (f64, bool) {
+        if self.ticks == 0 {
+            // The first deadline is the first tick: what happened between the loop's creation
+            // and its start (the thread's real-time set-up: locking and prefaulting its memory,
+            // tens of ms) is no stall of the loop.
+            let now_ns = arm.now_ns();
+            self.deadline_ns = now_ns;
+            self.arm_origin_ns = now_ns;
+            self.wall_origin = tick_start;
+        }
         let lateness = if self.realtime {
             let deadline = arm.wall_instant(self.deadline_ns).unwrap_or_else(|| {
                 self.wall_origin + Duration::from_nanos(self.deadline_ns - self.arm_origin_ns)
@@ -180,5 +189,40 @@ mod tests {
         assert!((dt - 0.001).abs() < 1e-12, "{dt}");
         assert!((c.sample_period_s() - 0.002).abs() < 1e-12);
         assert!((c.now_s() - 0.003).abs() < 1e-12);
+    }
+
+    /// A wall clock (as a card's driver has) that the test sets.
+    struct Wall(u64);
+
+    impl CycleClock for Wall {
+        fn now_ns(&self) -> u64 {
+            self.0
+        }
+        fn wait_until(&mut self, deadline_ns: u64) {
+            self.0 = self.0.max(deadline_ns);
+        }
+    }
+
+    #[test]
+    fn the_time_between_the_loops_creation_and_its_first_tick_is_no_stall() {
+        let mut wall = Wall(0);
+        let mut c = TickClock::new(1000.0, true, wall.now_ns(), 500.0);
+        // 34 ms of set-up (the thread's memory locked and prefaulted) before the first tick.
+        wall.0 = 34_000_000;
+        let started = Instant::now();
+        let (lateness_us, missed) = c.start_tick(&wall, started);
+        assert_eq!(lateness_us, 0.0);
+        assert!(!missed);
+        c.end_tick(started);
+        c.wait_next_tick(&mut wall);
+        assert_eq!(
+            wall.0, 35_000_000,
+            "the next deadline a period after the first tick"
+        );
+        assert_eq!(c.stats.consecutive_misses, 0);
+        // A stall once running is one: 5 ms late.
+        let (lateness_us, missed) = c.start_tick(&wall, started + Duration::from_millis(6));
+        assert!((lateness_us - 5000.0).abs() < 1.0, "{lateness_us}");
+        assert!(missed);
     }
 }
