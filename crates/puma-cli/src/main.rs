@@ -20,6 +20,7 @@ mod bridges;
 mod calibrate_cmd;
 mod camera_node;
 mod export_cmd;
+mod history_cmd;
 mod inputs_cmd;
 mod log_cmd;
 mod model_cmd;
@@ -258,6 +259,14 @@ enum Command {
         bridges: bridges::BridgeArgs,
         #[command(flatten)]
         web: web_cmd::ServeWebArgs,
+        #[command(flatten)]
+        history: history_cmd::HistoryArgs,
+    },
+    /// The evaluation history the task node keeps: every finished task, filtered by task,
+    /// controller, time and success, as a table, JSON lines or CSV.
+    History {
+        #[command(flatten)]
+        query: history_cmd::HistoryQuery,
     },
     /// Run one network node on its own (for a network of PCs).
     Node {
@@ -309,6 +318,8 @@ enum NodeCommand {
         /// contact tasks plan at its tool centre point and `identify-tool` needs its sensor.
         #[arg(long, value_name = "NAME|FILE")]
         tool: Option<String>,
+        #[command(flatten)]
+        history: history_cmd::HistoryArgs,
     },
     /// A camera node ("sensor PC"): simulated cameras picturing the arm from its published
     /// state, or the detector on a folder of image files; publishes detections every frame on
@@ -583,7 +594,9 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             control,
             bridges,
             web,
-        } => serve_cmd::serve(&model, &plant, &net, &control, &bridges, &web)?,
+            history,
+        } => serve_cmd::serve(&model, &plant, &net, &control, &bridges, &web, &history)?,
+        Command::History { query } => history_cmd::run(&query)?,
         Command::Node { node } => match node {
             NodeCommand::Control { net, control } => {
                 serve_cmd::control_node(&model, &plant, &net, &control)?
@@ -593,7 +606,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 net,
                 serve_plan,
                 tool,
-            } => serve_cmd::task_node(&model, &net, serve_plan, tool.as_deref())?,
+                history,
+            } => serve_cmd::task_node(&model, &net, serve_plan, tool.as_deref(), &history)?,
             NodeCommand::Camera { net, camera } => serve_cmd::camera_node(&plant, &net, &camera)?,
             NodeCommand::Bridge { net, bridges } => serve_cmd::bridge_node(&model, &net, &bridges)?,
             NodeCommand::Web { net, web } => serve_cmd::web_node(&model, &net, &web)?,

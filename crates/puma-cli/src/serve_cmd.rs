@@ -5,6 +5,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use crate::history_cmd::{HistoryArgs, HistoryJournal};
 use anyhow::Context;
 use puma_control::AnyController;
 use puma_experiment::arm::{Arm, IoSelection};
@@ -321,6 +322,17 @@ fn finish_control(control: ControlNode) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Says where the task node keeps its history.
+fn report_history(journal: Option<&HistoryJournal>) {
+    match journal {
+        Some(j) => eprintln!(
+            "puma tasks: every finished task recorded in {}",
+            j.path().display()
+        ),
+        None => eprintln!("puma tasks: no history kept (--no-history)"),
+    }
+}
+
 /// Says how many camera messages the task node refused (each camera's first was printed).
 fn report_refused_detections(feed: &CameraSubscriber) {
     if feed.refused() > 0 {
@@ -340,6 +352,7 @@ pub fn serve(
     control_args: &ControlArgs,
     bridge_args: &crate::bridges::BridgeArgs,
     web_args: &crate::web_cmd::ServeWebArgs,
+    history_args: &HistoryArgs,
 ) -> anyhow::Result<()> {
     let keys = Keys::new(&net.arm)?;
     let options = net_options(net, true);
@@ -366,11 +379,29 @@ pub fn serve(
     let planner = PlannerNode::start(&session, &keys, model.clone())?;
     // The vision tasks hear the cameras on the network, this process's and any other's.
     let camera_feed = CameraSubscriber::start(&session, &keys)?;
-    let executor = TaskExecutor::spawn_with_cameras(
+    let journal = HistoryJournal::open(
+        history_args,
+        &model.params().name,
+        crate::history_cmd::plant_of(
+            &control_args.io,
+            &plant.name,
+            control_args.seed,
+            &control_args.scene,
+            control_args.tool.as_deref(),
+            &control_args
+                .inject
+                .iter()
+                .map(|i| format!("{i:?}"))
+                .collect::<Vec<_>>(),
+        ),
+    )?;
+    report_history(journal.as_ref());
+    let executor = TaskExecutor::spawn_with_journal(
         Box::new(arm.clone()),
         model.clone(),
         Some(Box::new(camera_feed.feed())),
         VisionSetup::simulated_default(),
+        journal.map(|j| Box::new(j) as Box<dyn puma_tasks::TaskJournal>),
     )?;
     let tasks = TaskNode::start(&session, &keys, executor, false)?;
     let control = ControlNode::start(&session, &keys, arm.clone(), control_args.state_rate)?;
@@ -515,17 +546,26 @@ pub fn task_node(
     net: &NetArgs,
     serve_plan: bool,
     tool: Option<&str>,
+    history_args: &HistoryArgs,
 ) -> anyhow::Result<()> {
     let model = &with_tool(model, load_tool(tool)?.as_ref());
+    // The arm is the control node's, elsewhere: the history names the network's arm.
+    let journal = HistoryJournal::open(
+        history_args,
+        &model.params().name,
+        serde_json::json!({"control_node": "remote", "arm": net.arm}),
+    )?;
+    report_history(journal.as_ref());
     let keys = Keys::new(&net.arm)?;
     let session = open_session(&net_options(net, false))?;
     let remote = RemoteArm::connect(&session, &keys, Duration::from_secs(30))?;
     let camera_feed = CameraSubscriber::start(&session, &keys)?;
-    let executor = TaskExecutor::spawn_with_cameras(
+    let executor = TaskExecutor::spawn_with_journal(
         Box::new(remote),
         model.clone(),
         Some(Box::new(camera_feed.feed())),
         VisionSetup::simulated_default(),
+        journal.map(|j| Box::new(j) as Box<dyn puma_tasks::TaskJournal>),
     )?;
     let _tasks = TaskNode::start(&session, &keys, executor, serve_plan)?;
     eprintln!("puma node task: serving {}", keys.task("*"));

@@ -81,6 +81,10 @@ fn serve(name: &str, extra: &[&str]) -> (String, Limited) {
     if !extra.contains(&"--http") {
         args.push("--no-http");
     }
+    // No history in the repository's out/ from the tests: a test that wants one names its file.
+    if !extra.contains(&"--history") {
+        args.push("--no-history");
+    }
     args.extend_from_slice(extra);
     let process = puma(name, &args);
     (endpoint, process)
@@ -557,6 +561,9 @@ fn killing_the_task_node_mid_motion_stops_the_arm_and_a_restarted_node_reattache
             log_dir.to_str().unwrap(),
         ],
     );
+    // Its history in a file of this test's, kept across the kill and read by `puma history`.
+    let history = log_dir.with_extension("sqlite");
+    let _ = std::fs::remove_file(&history);
     let task_args = [
         "node",
         "task",
@@ -565,6 +572,8 @@ fn killing_the_task_node_mid_motion_stops_the_arm_and_a_restarted_node_reattache
         &control_ep,
         "--listen",
         &task_ep,
+        "--history",
+        history.to_str().unwrap(),
     ];
     let task_node = puma("puma node task", &task_args);
     let s = session(&[control_ep.clone(), task_ep.clone()], None);
@@ -572,7 +581,10 @@ fn killing_the_task_node_mid_motion_stops_the_arm_and_a_restarted_node_reattache
     watch.wait_for("the control node's state", Duration::from_secs(30), |_| {
         true
     });
-    assert_eq!(task_when_up(&s, "calibrate", json!({}), 120)["ok"], true);
+    let calibrated = task_when_up(&s, "calibrate", json!({}), 120);
+    assert_eq!(calibrated["ok"], true);
+    let held = task(&s, "hold", json!({}), 30);
+    assert_eq!(held["ok"], true, "{held}");
     let r = task(
         &s,
         "move",
@@ -603,6 +615,40 @@ fn killing_the_task_node_mid_motion_stops_the_arm_and_a_restarted_node_reattache
     let _task_node2 = puma("puma node task (restarted)", &task_args);
     let home = task_when_up(&s, "home", json!({"pose": "ready"}), 30);
     assert_eq!(home["ok"], true, "{home}");
+    // Every task that finished is in the history, the file whole after the SIGKILL: the first
+    // node's calibrate and hold, the second's home; the move it was killed in never finished.
+    let listed = common::run(
+        Command::new(env!("CARGO_BIN_EXE_puma")).args([
+            "history",
+            "--db",
+            history.to_str().unwrap(),
+            "--json",
+        ]),
+        Duration::from_secs(60),
+        "puma history",
+    );
+    assert!(listed.status.success(), "{}", listed.stderr);
+    let rows: Vec<Value> = listed
+        .stdout
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    let tasks: Vec<&str> = rows.iter().map(|r| r["task"].as_str().unwrap()).collect();
+    assert_eq!(tasks, ["calibrate", "hold", "home"], "{}", listed.stdout);
+    for (row, reply) in rows.iter().zip([&calibrated, &held, &home]) {
+        assert_eq!(row["task_id"], reply["task_id"], "{row}");
+        assert_eq!(row["ok"], true);
+        assert_eq!(row["outcome"], *reply, "the reply as the client saw it");
+        assert!(row["started_unix_s"].as_f64().unwrap() > 1.7e9, "{row}");
+        assert!(row["controller"].is_string(), "{row}");
+        assert!(row.get("evaluation").is_some(), "{row}");
+    }
+    assert!(
+        rows[2]["evaluation"]["final_position_error_m"].is_number(),
+        "{}",
+        rows[2]
+    );
+    let _ = std::fs::remove_file(&history);
     // Nothing was lost from the control node's log.
     let Finished {
         status,
@@ -1123,7 +1169,14 @@ fn a_camera_node_of_its_own_serves_the_visual_servo_and_killing_it_mid_servo_sto
     let camera = puma("puma node camera", &camera_args);
     let _task_node = puma(
         "puma node task",
-        &["node", "task", "--serve-plan", "--connect", &control_ep],
+        &[
+            "node",
+            "task",
+            "--serve-plan",
+            "--connect",
+            &control_ep,
+            "--no-history",
+        ],
     );
     let s = session(std::slice::from_ref(&control_ep), None);
     let watch = StateWatch::new(&s, "puma560");

@@ -123,6 +123,7 @@ impl TaskNode {
                                 mode: Default::default(),
                                 wait: true,
                                 client_id: None,
+                                body: serde_json::Value::Null,
                             },
                             Box::new(|_| {}),
                         );

@@ -250,6 +250,9 @@ pub struct TaskRequest {
     pub wait: bool,
     /// The client's liveliness token name: if the client vanishes, its tasks are cancelled.
     pub client_id: Option<String>,
+    /// The request as received (the JSON object; `null` for a request made in code): what a
+    /// journal of the tasks keeps.
+    pub body: serde_json::Value,
 }
 
 fn body<T: DeserializeOwned>(value: serde_json::Value) -> Result<T, TaskError> {
@@ -433,6 +436,7 @@ pub fn parse_task(name: &str, payload: &[u8]) -> Result<TaskRequest, TaskError> 
     let text = if text.trim().is_empty() { "{}" } else { text };
     let value: serde_json::Value = serde_json::from_str(text)
         .map_err(|e| TaskError::invalid("payload", format!("not JSON: {e}")))?;
+    let received = value.clone();
     let serde_json::Value::Object(mut object) = value else {
         return Err(TaskError::invalid("payload", "expected a JSON object"));
     };
@@ -666,5 +670,6 @@ pub fn parse_task(name: &str, payload: &[u8]) -> Result<TaskRequest, TaskError> 
         mode,
         wait,
         client_id,
+        body: received,
     })
 }

@@ -415,3 +415,83 @@ fn the_web_server_refuses_to_lend_its_credentials_to_every_visitor() {
         out.stderr
     );
 }
+
+/// `puma history` reads the task node's database: filtered, as JSON lines, CSV or a table;
+/// a missing file and a bad time refused saying why.
+#[test]
+fn puma_history_lists_filters_and_refuses_saying_why() {
+    let dir = std::env::temp_dir().join(format!("puma-history-cli-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let db = dir.join("history.sqlite");
+    {
+        let mut h = puma_history::History::open(&db).unwrap();
+        for (task_id, task, controller, error_m) in [
+            (1, "calibrate", "pd", None),
+            (2, "move", "ct", Some(0.000_25)),
+        ] {
+            h.record(&puma_history::TaskRecord {
+                id: 0,
+                task_id,
+                task: task.into(),
+                started_unix_s: 1.8e9 + task_id as f64,
+                finished_unix_s: 1.8e9 + task_id as f64 + 3.0,
+                ok: true,
+                controller: Some(controller.into()),
+                gains: None,
+                request: serde_json::json!({"version": 1}),
+                outcome: serde_json::json!({"version": 1, "task_id": task_id, "ok": true}),
+                evaluation: error_m.map(|e| {
+                    serde_json::json!({"final_position_error_m": e, "duration_s": 3.0, "energy_j": 41.5})
+                }),
+                plan: None,
+                params: "puma560".into(),
+                plant: serde_json::json!({"seed": 1}),
+                choice: None,
+            })
+            .unwrap();
+        }
+    }
+    let db_arg = db.to_str().unwrap();
+    let (code, lines, err) = puma(&["history", "--db", db_arg, "--task", "move", "--json"], "");
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(lines.len(), 1);
+    for key in [
+        "task_id",
+        "task",
+        "ok",
+        "controller",
+        "evaluation",
+        "started_unix_s",
+    ] {
+        assert!(lines[0].get(key).is_some(), "{key} in {}", lines[0]);
+    }
+    assert_eq!(lines[0]["evaluation"]["final_position_error_m"], 0.000_25);
+    let out = puma_raw(&["history", "--db", db_arg, "--csv"], "");
+    assert_eq!(out.code(), 0, "{}", out.stderr);
+    let csv: Vec<&str> = out.stdout.lines().collect();
+    assert_eq!(
+        csv[0],
+        "task_id,task,started_unix_s,ok,controller,duration_s,final_position_error_m,energy_j"
+    );
+    assert_eq!(csv[1], "1,calibrate,1800000001.000,true,pd,,,");
+    assert_eq!(csv[2], "2,move,1800000002.000,true,ct,3,0.00025,41.5");
+    let table = puma_raw(&["history", "--db", db_arg, "--controller", "pd"], "");
+    assert_eq!(table.code(), 0);
+    assert_eq!(table.stdout.lines().count(), 2, "{}", table.stdout);
+    assert!(table.stderr.contains("1 tasks in"), "{}", table.stderr);
+
+    let missing = dir.join("absent.sqlite");
+    let out = puma_raw(&["history", "--db", missing.to_str().unwrap()], "");
+    assert_ne!(out.code(), 0);
+    assert!(
+        out.stderr.contains("absent.sqlite: no such file"),
+        "{}",
+        out.stderr
+    );
+    assert!(!missing.exists(), "a query creates no database");
+    let out = puma_raw(&["history", "--db", db_arg, "--since", "NaN"], "");
+    assert_ne!(out.code(), 0);
+    assert!(out.stderr.contains("--since"), "{}", out.stderr);
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -21,6 +21,7 @@ use serde::{Deserialize, Serialize};
 use crate::camera_feed::{CameraFeed, VisionSetup};
 use crate::error::TaskError;
 use crate::evaluation::Evaluation;
+use crate::journal::{unix_now_s, JournalEntry, TaskJournal};
 use crate::link::ArmLink;
 use crate::planning::{plan_knots, plan_limits, validate_path, PlanReport};
 use crate::requests::{MoveTarget, QueueMode, Task, TaskRequest};
@@ -214,6 +215,18 @@ impl TaskExecutor {
         cameras: Option<Box<dyn CameraFeed>>,
         vision: VisionSetup,
     ) -> std::io::Result<Self> {
+        Self::spawn_with_journal(link, model, cameras, vision, None)
+    }
+
+    /// As [`TaskExecutor::spawn_with_cameras`], every task it runs recorded in `journal`
+    /// before its outcome is replied.
+    pub fn spawn_with_journal(
+        link: Box<dyn ArmLink>,
+        model: Model,
+        cameras: Option<Box<dyn CameraFeed>>,
+        vision: VisionSetup,
+        journal: Option<Box<dyn TaskJournal>>,
+    ) -> std::io::Result<Self> {
         let (tx, rx) = mpsc::channel();
         let checks_model = model.clone();
         let join = std::thread::Builder::new()
@@ -230,6 +243,7 @@ impl TaskExecutor {
                     cameras,
                     vision,
                     mounts: HashMap::new(),
+                    journal,
                 }
                 .run()
             })?;
@@ -300,6 +314,8 @@ impl Drop for TaskExecutor {
 struct Pending {
     id: u64,
     task: Task,
+    /// The request as received, for the journal.
+    body: serde_json::Value,
     reply: Reply,
 }
 
@@ -317,6 +333,8 @@ struct Worker {
     vision: VisionSetup,
     /// The hand-eye transforms calibrated so far, by camera.
     mounts: HashMap<String, puma_model::Pose>,
+    /// Where every task run is recorded before its outcome is replied.
+    journal: Option<Box<dyn TaskJournal>>,
 }
 
 /// Poll period of a running motion (the heartbeat beats at this rate).
@@ -339,8 +357,24 @@ impl Worker {
             if let Some(p) = self.queue.pop_front() {
                 self.current = Some((p.id, p.task.name()));
                 self.cancel_current = None;
+                let started_unix_s = unix_now_s();
+                let controller = self.link.state().ok().map(|s| s.controller);
                 let outcome = self.execute(p.id, &p.task);
                 self.current = None;
+                if let Some(journal) = self.journal.as_mut() {
+                    let entry = JournalEntry {
+                        task_id: p.id,
+                        task: p.task.name(),
+                        request: &p.body,
+                        outcome: &outcome,
+                        started_unix_s,
+                        finished_unix_s: unix_now_s(),
+                        controller: controller.as_deref(),
+                    };
+                    if let Err(e) = journal.record(&entry) {
+                        eprintln!("puma tasks: task {} not recorded in the journal: {e}", p.id);
+                    }
+                }
                 (p.reply)(outcome);
             }
         }
@@ -392,7 +426,10 @@ impl Worker {
             self.cancel(None, "the task executor is shutting down");
             return;
         };
-        match request.task {
+        let TaskRequest {
+            task, mode, body, ..
+        } = *request;
+        match task {
             Task::Cancel { task_id } => {
                 let cancelled = self.cancel(task_id, &format!("cancelled by task {id}"));
                 let mut o = TaskOutcome::new(id, "cancel");
@@ -422,9 +459,14 @@ impl Worker {
                 reply(o)
             }
             task => {
-                if request.mode == QueueMode::Preempt {
+                if mode == QueueMode::Preempt {
                     self.cancel(None, &format!("pre-empted by task {id}"));
-                    self.queue.push_front(Pending { id, task, reply });
+                    self.queue.push_front(Pending {
+                        id,
+                        task,
+                        body,
+                        reply,
+                    });
                 } else if self.queue.len() >= MAX_QUEUE {
                     reply(TaskOutcome::failed(
                         id,
@@ -432,7 +474,12 @@ impl Worker {
                         TaskError::busy(format!("{MAX_QUEUE} tasks are already queued")),
                     ));
                 } else {
-                    self.queue.push_back(Pending { id, task, reply });
+                    self.queue.push_back(Pending {
+                        id,
+                        task,
+                        body,
+                        reply,
+                    });
                 }
             }
         }

@@ -525,3 +525,106 @@ fn tare_finds_the_sensors_bias_and_is_refused_without_a_sensor() {
     let text = serde_json::to_string(&refused.error).unwrap();
     assert!(text.contains("no wrist force/torque sensor"), "{text}");
 }
+
+/// A journal that keeps what it is told, for the test to read.
+type Entry = (
+    u64,
+    String,
+    serde_json::Value,
+    TaskOutcome,
+    f64,
+    f64,
+    Option<String>,
+);
+struct Kept(std::sync::Arc<std::sync::Mutex<Vec<Entry>>>);
+
+impl puma_tasks::TaskJournal for Kept {
+    fn record(&mut self, e: &puma_tasks::JournalEntry<'_>) -> Result<(), String> {
+        self.0.lock().unwrap().push((
+            e.task_id,
+            e.task.to_string(),
+            e.request.clone(),
+            e.outcome.clone(),
+            e.started_unix_s,
+            e.finished_unix_s,
+            e.controller.map(str::to_string),
+        ));
+        Ok(())
+    }
+}
+
+#[test]
+fn the_journal_is_told_of_every_task_run_with_its_request_and_outcome_before_the_reply() {
+    let arm = SimulatedArm::new(SimOptions {
+        seed: 7,
+        pacing: Pacing::AsFastAsPossible,
+        ..SimOptions::default()
+    });
+    let servo = ServoLoop::new(
+        arm,
+        Model::puma560(),
+        &IoConfig::puma560(),
+        AnyController::by_name("pd").unwrap(),
+        ServoConfig::default(),
+    )
+    .unwrap();
+    let (thread, handle, status) = ServoThread::spawn(servo, ThreadOptions::default()).unwrap();
+    let link = std::sync::Arc::new(LocalArm::new(thread, handle, status));
+    let kept = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
+    let ex = TaskExecutor::spawn_with_journal(
+        Box::new(link.clone()),
+        Model::puma560(),
+        None,
+        puma_tasks::VisionSetup::simulated_default(),
+        Some(Box::new(Kept(kept.clone()))),
+    )
+    .unwrap();
+    let bodies = [
+        ("calibrate", r#"{"version":1}"#),
+        (
+            "move",
+            r#"{"version":1,"joint_rad":[0.2,0.1,-0.1,0,0,0],"duration_s":4}"#,
+        ),
+        // Beyond joint 1's limit: refused before it is queued, never run.
+        ("move", r#"{"version":1,"joint_rad":[9,0,0,0,0,0]}"#),
+    ];
+    let mut replies = Vec::new();
+    for (name, body) in bodies {
+        let before = kept.lock().unwrap().len();
+        let o = run(&ex, name, body);
+        // Recorded before the reply: the entry is there when the outcome arrives.
+        let after = kept.lock().unwrap().len();
+        replies.push((o, after - before));
+    }
+    let kept = kept.lock().unwrap();
+    // The third is not in the journal: it never ran.
+    assert_eq!(kept.len(), 2, "{kept:?}");
+    assert_eq!(replies[0].1, 1);
+    assert_eq!(replies[1].1, 1);
+    assert_eq!(replies[2].1, 0);
+    assert!(!replies[2].0.ok);
+    for (i, (task_id, task, request, outcome, started, finished, controller)) in
+        kept.iter().enumerate()
+    {
+        let (name, body) = bodies[i];
+        assert_eq!(task, name);
+        assert_eq!(
+            *request,
+            serde_json::from_str::<serde_json::Value>(body).unwrap()
+        );
+        assert_eq!(*outcome, replies[i].0);
+        assert_eq!(*task_id, replies[i].0.task_id);
+        assert!(
+            started <= finished && *started > 1.7e9,
+            "{started} {finished}"
+        );
+        assert_eq!(controller.as_deref(), Some("pd"));
+    }
+    assert!(
+        kept[1].3.ok && kept[1].3.evaluation.is_some(),
+        "{:?}",
+        kept[1].3
+    );
+    drop(ex);
+    link.shutdown().unwrap();
+}

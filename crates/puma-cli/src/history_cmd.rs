@@ -1,0 +1,238 @@
+//! The evaluation history on the command line: the task node's journal into the database
+//! (`HistoryJournal`, for `puma serve` and `puma node task`) and `puma history`, which reads it.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use puma_history::{Filter, History, TaskRecord};
+use puma_tasks::{JournalEntry, TaskJournal};
+use serde_json::{json, Value};
+
+/// Where the task node keeps its history by default.
+pub const DEFAULT_HISTORY: &str = "out/history.sqlite";
+
+/// The task node's history options.
+#[derive(clap::Args, Debug, Clone)]
+pub struct HistoryArgs {
+    /// The database every finished task is recorded in (created with its folder if absent).
+    #[arg(long, value_name = "FILE", default_value = DEFAULT_HISTORY)]
+    pub history: PathBuf,
+    /// Record nothing.
+    #[arg(long, conflicts_with = "history")]
+    pub no_history: bool,
+}
+
+/// The journal of a task node: each finished task into the history database, with the
+/// parameter set and the plant it ran on, and the gains of the last controller switch.
+pub struct HistoryJournal {
+    history: History,
+    params: String,
+    plant: Value,
+    /// The last successful `controller` request: its controller and body (the gains).
+    last_switch: Option<(String, Value)>,
+}
+
+impl HistoryJournal {
+    /// Opens (creating it and its folder) the database of `args`, or `None` with
+    /// `--no-history`; `params` names the controllers' parameter set, `plant` describes the
+    /// arm.
+    pub fn open(args: &HistoryArgs, params: &str, plant: Value) -> anyhow::Result<Option<Self>> {
+        if args.no_history {
+            return Ok(None);
+        }
+        if let Some(dir) = args.history.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir)
+                .with_context(|| format!("--history: creating {}", dir.display()))?;
+        }
+        let history = History::open(&args.history).context("--history")?;
+        Ok(Some(Self {
+            history,
+            params: params.to_string(),
+            plant,
+            last_switch: None,
+        }))
+    }
+
+    /// The database file.
+    pub fn path(&self) -> &Path {
+        self.history.path()
+    }
+}
+
+impl TaskJournal for HistoryJournal {
+    fn record(&mut self, e: &JournalEntry<'_>) -> Result<(), String> {
+        let outcome = serde_json::to_value(e.outcome).map_err(|err| err.to_string())?;
+        let evaluation = outcome.get("evaluation").filter(|v| !v.is_null()).cloned();
+        let controller = evaluation
+            .as_ref()
+            .and_then(|v| v["controller"].as_str())
+            .or(e.controller)
+            .map(str::to_string);
+        if e.task == "controller" && e.outcome.ok {
+            if let Some(name) = e.request["name"].as_str() {
+                let mut gains = e.request.clone();
+                if let Some(o) = gains.as_object_mut() {
+                    o.remove("version");
+                    o.remove("name");
+                }
+                self.last_switch = Some((name.to_string(), gains));
+            }
+        }
+        let gains = match (&self.last_switch, &controller) {
+            (Some((name, gains)), Some(c)) if name == c => Some(gains.clone()),
+            _ => None,
+        };
+        let record = TaskRecord {
+            id: 0,
+            task_id: e.task_id,
+            task: e.task.to_string(),
+            started_unix_s: e.started_unix_s,
+            finished_unix_s: e.finished_unix_s,
+            ok: e.outcome.ok,
+            controller,
+            gains,
+            request: e.request.clone(),
+            plan: outcome.get("plan").filter(|v| !v.is_null()).cloned(),
+            evaluation,
+            outcome,
+            params: self.params.clone(),
+            plant: self.plant.clone(),
+            choice: None,
+        };
+        self.history
+            .record(&record)
+            .map(|_| ())
+            .map_err(|err| err.to_string())
+    }
+}
+
+/// `puma history`'s options.
+#[derive(clap::Args, Debug, Clone)]
+pub struct HistoryQuery {
+    /// The database.
+    #[arg(long, value_name = "FILE", default_value = DEFAULT_HISTORY)]
+    pub db: PathBuf,
+    /// Only this task (`move`, `follow`, ...).
+    #[arg(long)]
+    pub task: Option<String>,
+    /// Only tasks run with this controller.
+    #[arg(long)]
+    pub controller: Option<String>,
+    /// Only tasks started at or after this time (s since the Unix epoch).
+    #[arg(long, value_name = "UNIX_S")]
+    pub since: Option<f64>,
+    /// Only tasks started before this time (s since the Unix epoch).
+    #[arg(long, value_name = "UNIX_S")]
+    pub until: Option<f64>,
+    /// Only tasks that succeeded (`true`) or did not (`false`).
+    #[arg(long)]
+    pub ok: Option<bool>,
+    /// The newest N only.
+    #[arg(long, value_name = "N")]
+    pub limit: Option<u64>,
+    /// One JSON object per line, one per task (every column).
+    #[arg(long, conflicts_with = "csv")]
+    pub json: bool,
+    /// CSV with a header: the columns of the table.
+    #[arg(long)]
+    pub csv: bool,
+}
+
+/// `puma history`.
+pub fn run(q: &HistoryQuery) -> anyhow::Result<()> {
+    if !q.db.exists() {
+        anyhow::bail!(
+            "--db {}: no such file (the task node writes {DEFAULT_HISTORY} by default)",
+            q.db.display()
+        );
+    }
+    for (name, t) in [("--since", q.since), ("--until", q.until)] {
+        if t.is_some_and(|t| !t.is_finite()) {
+            anyhow::bail!("{name}: must be a number of seconds since the Unix epoch");
+        }
+    }
+    let history = History::open(&q.db)?;
+    let records = history.query(&Filter {
+        task: q.task.clone(),
+        controller: q.controller.clone(),
+        since_unix_s: q.since,
+        until_unix_s: q.until,
+        ok: q.ok,
+        limit: q.limit,
+    })?;
+    if q.json {
+        for r in &records {
+            println!("{}", serde_json::to_string(r)?);
+        }
+        return Ok(());
+    }
+    let rows: Vec<[String; 8]> = records.iter().map(row).collect();
+    let header = [
+        "task_id",
+        "task",
+        "started_unix_s",
+        "ok",
+        "controller",
+        "duration_s",
+        "final_position_error_m",
+        "energy_j",
+    ];
+    if q.csv {
+        println!("{}", header.join(","));
+        for r in &rows {
+            println!("{}", r.join(","));
+        }
+        return Ok(());
+    }
+    println!(
+        "{:>7} {:<14} {:>17} {:<5} {:<12} {:>10} {:>22} {:>9}",
+        header[0], header[1], header[2], header[3], header[4], header[5], header[6], header[7]
+    );
+    for r in &rows {
+        println!(
+            "{:>7} {:<14} {:>17} {:<5} {:<12} {:>10} {:>22} {:>9}",
+            r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7]
+        );
+    }
+    eprintln!("{} tasks in {}", rows.len(), q.db.display());
+    Ok(())
+}
+
+/// A task's row of the table and CSV (empty where it has no evaluation).
+fn row(r: &TaskRecord) -> [String; 8] {
+    let figure = |key: &str| {
+        r.evaluation
+            .as_ref()
+            .and_then(|e| e[key].as_f64())
+            .map_or(String::new(), |v| format!("{v}"))
+    };
+    [
+        r.task_id.to_string(),
+        r.task.clone(),
+        format!("{:.3}", r.started_unix_s),
+        r.ok.to_string(),
+        r.controller.clone().unwrap_or_default(),
+        figure("duration_s"),
+        figure("final_position_error_m"),
+        figure("energy_j"),
+    ]
+}
+
+/// The plant a served arm runs on, for the history: which arm and what was done to it.
+pub fn plant_of(
+    io: &puma_experiment::arm::IoSelection,
+    plant_params: &str,
+    seed: u64,
+    scene: &str,
+    tool: Option<&str>,
+    injected: &[String],
+) -> Value {
+    json!({
+        "io": format!("{io:?}"),
+        "plant_params": plant_params,
+        "seed": seed,
+        "scene": scene,
+        "tool": tool,
+        "injected": injected,
+    })
+}
