@@ -2,10 +2,11 @@
 //! (`HistoryJournal`, for `puma serve` and `puma node task`) and `puma history`, which reads it.
 
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 
 use anyhow::Context;
 use puma_history::{Filter, History, TaskRecord};
-use puma_tasks::{JournalEntry, TaskJournal};
+use puma_tasks::{HistoryReader, JournalEntry, TaskError, TaskJournal};
 use serde_json::{json, Value};
 
 /// Where the task node keeps its history by default.
@@ -103,6 +104,53 @@ impl TaskJournal for HistoryJournal {
             .record(&record)
             .map(|_| ())
             .map_err(|err| err.to_string())
+    }
+}
+
+/// Most tasks one network `history` query returns, and how many without a `limit`: a reply is
+/// one message (a task's row is a few kB with its evaluation).
+pub const QUERY_LIMIT_MAX: u64 = 1000;
+/// Tasks a network `history` query returns without a `limit`: the newest.
+pub const QUERY_LIMIT_DEFAULT: u64 = 100;
+
+/// The task node's answers to the network's `history` query, from a connection of their own to
+/// the journal's database (WAL: reading never blocks the journal's writes).
+pub struct HistoryQueries(Mutex<History>);
+
+impl HistoryQueries {
+    /// Opens the database of `journal` again, for reading.
+    pub fn open(journal: &HistoryJournal) -> anyhow::Result<Self> {
+        Ok(Self(Mutex::new(History::open(journal.path())?)))
+    }
+}
+
+impl HistoryReader for HistoryQueries {
+    fn query(&self, filter: &Value) -> Result<Vec<Value>, TaskError> {
+        let mut filter: Filter = serde_json::from_value(filter.clone())
+            .map_err(|e| TaskError::invalid("history", e.to_string()))?;
+        filter
+            .validate()
+            .map_err(|e| TaskError::invalid("history", e))?;
+        match filter.limit {
+            None => filter.limit = Some(QUERY_LIMIT_DEFAULT),
+            Some(n) if n > QUERY_LIMIT_MAX => {
+                return Err(TaskError::invalid(
+                    "limit",
+                    format!(
+                    "{n}: at most {QUERY_LIMIT_MAX} tasks a query (`puma history` reads them all)"
+                ),
+                ))
+            }
+            Some(_) => {}
+        }
+        let history = self.0.lock().unwrap_or_else(|e| e.into_inner());
+        let records = history
+            .query(&filter)
+            .map_err(|e| TaskError::link(e.to_string()))?;
+        records
+            .iter()
+            .map(|r| serde_json::to_value(r).map_err(|e| TaskError::link(e.to_string())))
+            .collect()
     }
 }
 

@@ -322,6 +322,16 @@ fn finish_control(control: ControlNode) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The answers to the network's `history` query, from the journal's database if it keeps one.
+fn history_queries(
+    journal: Option<&HistoryJournal>,
+) -> anyhow::Result<Option<Arc<dyn puma_tasks::HistoryReader>>> {
+    Ok(match journal {
+        Some(j) => Some(Arc::new(crate::history_cmd::HistoryQueries::open(j)?)),
+        None => None,
+    })
+}
+
 /// Says where the task node keeps its history.
 fn report_history(journal: Option<&HistoryJournal>) {
     match journal {
@@ -396,6 +406,7 @@ pub fn serve(
         ),
     )?;
     report_history(journal.as_ref());
+    let queries = history_queries(journal.as_ref())?;
     let executor = TaskExecutor::spawn_with_journal(
         Box::new(arm.clone()),
         model.clone(),
@@ -403,7 +414,7 @@ pub fn serve(
         VisionSetup::simulated_default(),
         journal.map(|j| Box::new(j) as Box<dyn puma_tasks::TaskJournal>),
     )?;
-    let tasks = TaskNode::start(&session, &keys, executor, false)?;
+    let tasks = TaskNode::start_with_history(&session, &keys, executor, false, queries)?;
     let control = ControlNode::start(&session, &keys, arm.clone(), control_args.state_rate)?;
     eprintln!(
         "puma serve: arm {} listening on {}; state on {} at {} Hz; tasks on {}; Ctrl-C stops",
@@ -556,6 +567,7 @@ pub fn task_node(
         serde_json::json!({"control_node": "remote", "arm": net.arm}),
     )?;
     report_history(journal.as_ref());
+    let queries = history_queries(journal.as_ref())?;
     let keys = Keys::new(&net.arm)?;
     let session = open_session(&net_options(net, false))?;
     let remote = RemoteArm::connect(&session, &keys, Duration::from_secs(30))?;
@@ -567,7 +579,7 @@ pub fn task_node(
         VisionSetup::simulated_default(),
         journal.map(|j| Box::new(j) as Box<dyn puma_tasks::TaskJournal>),
     )?;
-    let _tasks = TaskNode::start(&session, &keys, executor, serve_plan)?;
+    let _tasks = TaskNode::start_with_history(&session, &keys, executor, serve_plan, queries)?;
     eprintln!("puma node task: serving {}", keys.task("*"));
     wait_for_stop(net)?;
     drop(_tasks);

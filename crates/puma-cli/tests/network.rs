@@ -648,6 +648,21 @@ fn killing_the_task_node_mid_motion_stops_the_arm_and_a_restarted_node_reattache
         "{}",
         rows[2]
     );
+    // The network's `history` query answers the same, filtered; a bad filter is named.
+    let answered = task(&s, "history", json!({}), 30);
+    assert_eq!(answered["ok"], true, "{answered}");
+    assert_eq!(answered["tasks"].as_array().unwrap(), &rows);
+    let only_home = task(&s, "history", json!({"task": "home", "limit": 5}), 30);
+    assert_eq!(only_home["tasks"].as_array().unwrap(), &rows[2..]);
+    let bad = task(&s, "history", json!({"controler": "pd"}), 30);
+    assert_eq!(bad["ok"], false, "{bad}");
+    assert!(
+        bad["error"]["message"]
+            .as_str()
+            .unwrap()
+            .contains("controler"),
+        "{bad}"
+    );
     let _ = std::fs::remove_file(&history);
     // Nothing was lost from the control node's log.
     let Finished {

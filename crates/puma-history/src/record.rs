@@ -39,8 +39,10 @@ pub struct TaskRecord {
     pub choice: Option<Value>,
 }
 
-/// Which tasks a query returns: every condition given must hold.
-#[derive(Debug, Clone, Default, PartialEq)]
+/// Which tasks a query returns: every condition given must hold. As JSON (the network's
+/// `history` query) its fields by these names, each optional; an unknown one is refused.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct Filter {
     /// This task name.
     pub task: Option<String>,
@@ -54,4 +56,21 @@ pub struct Filter {
     pub ok: Option<bool>,
     /// At most this many, the newest (all when `None`); returned oldest first.
     pub limit: Option<u64>,
+}
+
+impl Filter {
+    /// Checks the times are numbers: an error names the field.
+    pub fn validate(&self) -> Result<(), String> {
+        for (field, t) in [
+            ("since_unix_s", self.since_unix_s),
+            ("until_unix_s", self.until_unix_s),
+        ] {
+            if t.is_some_and(|t| !t.is_finite()) {
+                return Err(format!(
+                    "{field}: must be a number of seconds since the Unix epoch"
+                ));
+            }
+        }
+        Ok(())
+    }
 }

@@ -8,7 +8,7 @@ use puma_tasks::executor::TaskOutcome;
 use puma_tasks::planning::plan_knots;
 use puma_tasks::requests::{parse_task, Task, TaskRequest};
 use puma_tasks::wire::{ArmState, API_VERSION};
-use puma_tasks::{TaskError, TaskExecutor};
+use puma_tasks::{HistoryReader, TaskError, TaskExecutor};
 use zenoh::sample::SampleKind;
 use zenoh::Wait;
 
@@ -46,6 +46,51 @@ fn failure(name: &str, e: TaskError) -> String {
     .to_string()
 }
 
+/// The answer to a `history` query: `{"version", "task": "history", "ok": true, "tasks": [...]}`
+/// or a failure naming what was wrong.
+fn history_reply(history: Option<&dyn HistoryReader>, payload: &[u8]) -> String {
+    let Some(history) = history else {
+        return failure(
+            "history",
+            TaskError::rejected("this task node keeps no history (started with --no-history)"),
+        );
+    };
+    let filter = match parse_history_query(payload) {
+        Ok(f) => f,
+        Err(e) => return failure("history", e),
+    };
+    match history.query(&filter) {
+        Ok(tasks) => serde_json::json!({
+            "version": API_VERSION, "task": "history", "ok": true, "tasks": tasks,
+        })
+        .to_string(),
+        Err(e) => failure("history", e),
+    }
+}
+
+/// The query's JSON object without its `version` (checked), `{}` for an empty payload.
+fn parse_history_query(payload: &[u8]) -> Result<serde_json::Value, TaskError> {
+    let text = std::str::from_utf8(payload)
+        .map_err(|e| TaskError::invalid("payload", format!("not UTF-8: {e}")))?;
+    let text = if text.trim().is_empty() { "{}" } else { text };
+    let mut value: serde_json::Value = serde_json::from_str(text)
+        .map_err(|e| TaskError::invalid("payload", format!("not JSON: {e}")))?;
+    let Some(object) = value.as_object_mut() else {
+        return Err(TaskError::invalid("payload", "expected a JSON object"));
+    };
+    match object.remove("version") {
+        None => {}
+        Some(v) if v.as_u64() == Some(API_VERSION as u64) => {}
+        Some(v) => {
+            return Err(TaskError::invalid(
+                "version",
+                format!("{v}: this node speaks version {API_VERSION}"),
+            ))
+        }
+    }
+    Ok(value)
+}
+
 fn outcome_text(o: &TaskOutcome) -> String {
     serde_json::to_string(o).unwrap_or_else(|e| failure(&o.task, TaskError::link(e.to_string())))
 }
@@ -66,6 +111,18 @@ impl TaskNode {
         executor: TaskExecutor,
         serve_plan: bool,
     ) -> anyhow::Result<Self> {
+        Self::start_with_history(session, keys, executor, serve_plan, None)
+    }
+
+    /// As [`TaskNode::start`], also answering `task/history` from `history` (refused, saying
+    /// so, without one).
+    pub fn start_with_history(
+        session: &zenoh::Session,
+        keys: &Keys,
+        executor: TaskExecutor,
+        serve_plan: bool,
+        history: Option<Arc<dyn HistoryReader>>,
+    ) -> anyhow::Result<Self> {
         let executor = Arc::new(executor);
         let events = Arc::new(
             session
@@ -84,6 +141,9 @@ impl TaskNode {
                     let name = task_name(&query);
                     if name == "plan" && !serve_plan {
                         return;
+                    }
+                    if name == "history" {
+                        return reply(&query, history_reply(history.as_deref(), &payload(&query)));
                     }
                     let request = match parse_task(&name, &payload(&query)) {
                         Ok(r) => r,

@@ -30,6 +30,15 @@ pub trait TaskJournal: Send {
     fn record(&mut self, entry: &JournalEntry<'_>) -> Result<(), String>;
 }
 
+/// Answers the network's `history` query (`puma/<arm>/task/history`): the tasks a filter
+/// selects, from wherever the journal keeps them.
+pub trait HistoryReader: Send + Sync {
+    /// The tasks `filter` (the query's JSON object, without `version`) selects, oldest first,
+    /// each as the history keeps it; a bad filter is an `invalid` error naming its field.
+    fn query(&self, filter: &serde_json::Value)
+        -> Result<Vec<serde_json::Value>, crate::TaskError>;
+}
+
 /// Seconds since the Unix epoch, now.
 pub(crate) fn unix_now_s() -> f64 {
     std::time::SystemTime::now()

@@ -47,7 +47,7 @@ pub use camera_feed::{CameraFeed, LatestDetections, TaskCamera, VisionSetup};
 pub use error::TaskError;
 pub use evaluation::Evaluation;
 pub use executor::{TaskExecutor, TaskOutcome};
-pub use journal::{JournalEntry, TaskJournal};
+pub use journal::{HistoryReader, JournalEntry, TaskJournal};
 pub use link::{ArmLink, LocalArm};
 pub use requests::{parse_task, QueueMode, Task, TaskRequest};
 pub use sequence::{SequenceOutcome, Step, StepOutcome, TaskSequence};
