@@ -2,7 +2,9 @@
 // measured pose solid, the desired pose as a ghost; the flange frame's axes; the table and the
 // targets of the scene. URDF is z-up; the view turns it into three.js's y-up.
 // The libraries come as one bundle of only what this file uses (scripts/web-vendor-entry.js).
-import { three as THREE, OrbitControls, URDFLoader } from './vendor/view3d-libs.min.js';
+import * as THREE from './vendor/view3d-libs.min.js';
+
+const { OrbitControls, URDFLoader } = THREE;
 
 export const JOINTS = ['joint1', 'joint2', 'joint3', 'joint4', 'joint5', 'joint6'];
 

@@ -20,6 +20,13 @@ fn executor_with_faults(
     pacing: Pacing,
     faults: Vec<puma_sim::FaultSpec>,
 ) -> (TaskExecutor, std::sync::Arc<LocalArm>) {
+    let link = local_arm(pacing, faults);
+    let ex = TaskExecutor::spawn(Box::new(link.clone()), Model::puma560()).unwrap();
+    (ex, link)
+}
+
+/// The servo loop of the tests on a simulated arm (seed 7) with `faults`, on its own thread.
+fn local_arm(pacing: Pacing, faults: Vec<puma_sim::FaultSpec>) -> std::sync::Arc<LocalArm> {
     let arm = SimulatedArm::new(SimOptions {
         seed: 7,
         pacing,
@@ -35,9 +42,7 @@ fn executor_with_faults(
     )
     .unwrap();
     let (thread, handle, status) = ServoThread::spawn(servo, ThreadOptions::default()).unwrap();
-    let link = std::sync::Arc::new(LocalArm::new(thread, handle, status));
-    let ex = TaskExecutor::spawn(Box::new(link.clone()), Model::puma560()).unwrap();
-    (ex, link)
+    std::sync::Arc::new(LocalArm::new(thread, handle, status))
 }
 
 fn run(ex: &TaskExecutor, name: &str, body: &str) -> TaskOutcome {
@@ -555,21 +560,7 @@ impl puma_tasks::TaskJournal for Kept {
 
 #[test]
 fn the_journal_is_told_of_every_task_run_with_its_request_and_outcome_before_the_reply() {
-    let arm = SimulatedArm::new(SimOptions {
-        seed: 7,
-        pacing: Pacing::AsFastAsPossible,
-        ..SimOptions::default()
-    });
-    let servo = ServoLoop::new(
-        arm,
-        Model::puma560(),
-        &IoConfig::puma560(),
-        AnyController::by_name("pd").unwrap(),
-        ServoConfig::default(),
-    )
-    .unwrap();
-    let (thread, handle, status) = ServoThread::spawn(servo, ThreadOptions::default()).unwrap();
-    let link = std::sync::Arc::new(LocalArm::new(thread, handle, status));
+    let link = local_arm(Pacing::AsFastAsPossible, Vec::new());
     let kept = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
     let ex = TaskExecutor::spawn_with_journal(
         Box::new(link.clone()),
