@@ -38,8 +38,12 @@
 
 mod alternatives;
 mod automaton;
+mod coordinate;
 mod requirement;
 
 pub use alternatives::{Alternative, AlternativeSet, ALTERNATIVE_CONTROLLERS, SPEED_FRACTIONS};
 pub use automaton::{AutomatonError, LearningAutomaton, DEFAULT_STEP};
+pub use coordinate::{
+    AlternativeView, AutomatonStore, Choice, CoordinationError, Coordinator, Lesson,
+};
 pub use requirement::{Cost, Outcome, RequirementError, Requirements, JOULES_PER_SECOND_OF_COST};

@@ -313,3 +313,18 @@ impl RawRow {
         })
     }
 }
+
+/// The coordinator's automata kept in the history, stamped with the time they were stored.
+impl puma_coordinator::AutomatonStore for History {
+    fn load(&mut self, key: &str) -> Result<Option<LearningAutomaton>, String> {
+        self.automaton(key).map_err(|e| e.to_string())
+    }
+
+    fn save(&mut self, key: &str, automaton: &LearningAutomaton) -> Result<(), String> {
+        let now_unix_s = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0.0, |d| d.as_secs_f64());
+        self.store_automaton(key, automaton, now_unix_s)
+            .map_err(|e| e.to_string())
+    }
+}

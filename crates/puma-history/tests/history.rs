@@ -273,3 +273,45 @@ fn a_writer_killed_mid_stream_loses_nothing_it_committed() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// The coordinator's learning survives the process: an automaton reinforced through the
+/// history, the file closed and opened again, goes on from where it was.
+#[test]
+fn the_coordinators_automata_are_kept_across_a_restart() {
+    use puma_coordinator::{AlternativeSet, Coordinator, Outcome, Requirements};
+    let dir = scratch("coordinator");
+    let path = dir.join("history.sqlite");
+    let r = Requirements {
+        final_position_error_m: Some(0.001),
+        ..Requirements::default()
+    };
+    let run = Outcome {
+        completed: true,
+        final_position_error_m: 0.0002,
+        final_orientation_error_rad: 0.0,
+        duration_s: 3.0,
+        energy_j: 25.0,
+    };
+    let after = {
+        let mut c = Coordinator::new(
+            AlternativeSet::standard(),
+            0.05,
+            History::open(&path).unwrap(),
+        );
+        for u in [0.1, 0.1, 0.7] {
+            let choice = c.choose(&r, u).unwrap();
+            c.learn(&r, &choice, &run).unwrap();
+        }
+        c.choose(&r, 0.0).unwrap()
+    };
+    let mut again = Coordinator::new(
+        AlternativeSet::standard(),
+        0.05,
+        History::open(&path).unwrap(),
+    );
+    let resumed = again.choose(&r, 0.0).unwrap();
+    assert_eq!(resumed.trials_before, 3);
+    assert_eq!(resumed.alternatives, after.alternatives);
+    assert_eq!(resumed.entropy_bits, after.entropy_bits);
+    let _ = std::fs::remove_dir_all(&dir);
+}
