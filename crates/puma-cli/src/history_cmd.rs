@@ -154,6 +154,35 @@ impl HistoryReader for HistoryQueries {
     }
 }
 
+/// The coordinator of a task node that keeps a history: its automata and its choices in the
+/// journal's database (connections of their own).
+pub fn coordination(journal: &HistoryJournal) -> anyhow::Result<puma_net::Coordination> {
+    let store = History::open(journal.path())?;
+    let notes = ChoiceNotesIn(History::open(journal.path())?);
+    // The draws differ from one node's run to the next; what is learned is in the file.
+    let seed = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(1, |d| d.as_nanos() as u64);
+    Ok(puma_net::Coordination::new(
+        Box::new(store),
+        Some(Box::new(notes)),
+        seed,
+    ))
+}
+
+/// The coordinator's choices noted beside their tasks.
+struct ChoiceNotesIn(History);
+
+impl puma_net::ChoiceNotes for ChoiceNotesIn {
+    fn note(&mut self, task_id: u64, choice: &Value) -> Result<(), String> {
+        match self.0.note_choice(task_id, choice) {
+            Ok(true) => Ok(()),
+            Ok(false) => Err(format!("no task {task_id} in the history")),
+            Err(e) => Err(e.to_string()),
+        }
+    }
+}
+
 /// `puma history`'s options.
 #[derive(clap::Args, Debug, Clone)]
 pub struct HistoryQuery {

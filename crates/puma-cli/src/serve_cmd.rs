@@ -322,13 +322,20 @@ fn finish_control(control: ControlNode) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The answers to the network's `history` query, from the journal's database if it keeps one.
-fn history_queries(
-    journal: Option<&HistoryJournal>,
-) -> anyhow::Result<Option<Arc<dyn puma_tasks::HistoryReader>>> {
+/// The answers to the network's `history` query and the coordinator of the moves that state
+/// requirements, from the journal's database if it keeps one.
+type HistoryServices = (
+    Option<Arc<dyn puma_tasks::HistoryReader>>,
+    Option<Arc<puma_net::Coordination>>,
+);
+
+fn history_services(journal: Option<&HistoryJournal>) -> anyhow::Result<HistoryServices> {
     Ok(match journal {
-        Some(j) => Some(Arc::new(crate::history_cmd::HistoryQueries::open(j)?)),
-        None => None,
+        Some(j) => (
+            Some(Arc::new(crate::history_cmd::HistoryQueries::open(j)?)),
+            Some(Arc::new(crate::history_cmd::coordination(j)?)),
+        ),
+        None => (None, None),
     })
 }
 
@@ -406,7 +413,7 @@ pub fn serve(
         ),
     )?;
     report_history(journal.as_ref());
-    let queries = history_queries(journal.as_ref())?;
+    let (queries, coordination) = history_services(journal.as_ref())?;
     let executor = TaskExecutor::spawn_with_journal(
         Box::new(arm.clone()),
         model.clone(),
@@ -414,7 +421,8 @@ pub fn serve(
         VisionSetup::simulated_default(),
         journal.map(|j| Box::new(j) as Box<dyn puma_tasks::TaskJournal>),
     )?;
-    let tasks = TaskNode::start_with_history(&session, &keys, executor, false, queries)?;
+    let tasks =
+        TaskNode::start_with_history(&session, &keys, executor, false, queries, coordination)?;
     let control = ControlNode::start(&session, &keys, arm.clone(), control_args.state_rate)?;
     eprintln!(
         "puma serve: arm {} listening on {}; state on {} at {} Hz; tasks on {}; Ctrl-C stops",
@@ -567,7 +575,7 @@ pub fn task_node(
         serde_json::json!({"control_node": "remote", "arm": net.arm}),
     )?;
     report_history(journal.as_ref());
-    let queries = history_queries(journal.as_ref())?;
+    let (queries, coordination) = history_services(journal.as_ref())?;
     let keys = Keys::new(&net.arm)?;
     let session = open_session(&net_options(net, false))?;
     let remote = RemoteArm::connect(&session, &keys, Duration::from_secs(30))?;
@@ -579,7 +587,8 @@ pub fn task_node(
         VisionSetup::simulated_default(),
         journal.map(|j| Box::new(j) as Box<dyn puma_tasks::TaskJournal>),
     )?;
-    let _tasks = TaskNode::start_with_history(&session, &keys, executor, serve_plan, queries)?;
+    let _tasks =
+        TaskNode::start_with_history(&session, &keys, executor, serve_plan, queries, coordination)?;
     eprintln!("puma node task: serving {}", keys.task("*"));
     wait_for_stop(net)?;
     drop(_tasks);

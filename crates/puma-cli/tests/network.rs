@@ -972,6 +972,100 @@ fn puma_serve_drives_the_arm_through_the_emulated_card() {
     }
 }
 
+/// Moves that state requirements instead of an algorithm: the coordinator chooses the
+/// controller and the speed, says why (every alternative's probability and trials, the
+/// entropy), learns from each evaluation, and the history keeps its choice beside the move.
+#[test]
+fn moves_that_state_requirements_are_chosen_by_the_coordinator_and_taught_by_their_evaluations() {
+    let _h = harness();
+    let history =
+        std::env::temp_dir().join(format!("puma-coordinated-{}.sqlite", std::process::id()));
+    let _ = std::fs::remove_file(&history);
+    let (endpoint, _serve) = serve(
+        "puma serve (coordinated)",
+        &["--history", history.to_str().unwrap()],
+    );
+    let s = session(std::slice::from_ref(&endpoint), None);
+    assert_eq!(task_when_up(&s, "calibrate", json!({}), 120)["ok"], true);
+    let require = json!({"final_position_error_m": 0.01, "duration_s": 12.0});
+    let goals = [
+        [0.3, -0.3, 0.3, 0.0, 0.3, 0.0],
+        [-0.2, -0.5, 0.5, 0.2, 0.2, 0.1],
+        [0.1, -0.4, 0.2, -0.2, 0.4, -0.1],
+    ];
+    let mut moves = Vec::new();
+    for (k, goal) in goals.iter().enumerate() {
+        let r = task(
+            &s,
+            "move",
+            json!({"joint_rad": goal, "require": require}),
+            120,
+        );
+        let c = &r["coordinator"];
+        let choice = &c["choice"];
+        assert_eq!(
+            choice["key"], "duration_s<=12,final_position_error_m<=0.01",
+            "{r}"
+        );
+        assert_eq!(choice["trials_before"], k, "{r}");
+        let alternatives = choice["alternatives"].as_array().unwrap();
+        assert_eq!(alternatives.len(), 16);
+        let total: f64 = alternatives
+            .iter()
+            .map(|a| a["probability"].as_f64().unwrap())
+            .sum();
+        assert!((total - 1.0).abs() < 1e-9, "{total}");
+        let chosen = format!(
+            "{}@{}",
+            choice["chosen"]["controller"].as_str().unwrap(),
+            choice["chosen"]["speed_fraction"]
+        );
+        assert_eq!(
+            alternatives[choice["index"].as_u64().unwrap() as usize]["name"],
+            chosen
+        );
+        assert!(choice["entropy_bits"].as_f64().unwrap() <= 4.0 + 1e-12);
+        assert_eq!(
+            r["evaluation"]["controller"], choice["chosen"]["controller"],
+            "{r}"
+        );
+        // What the run taught: met or not as its evaluation says.
+        let met = r["ok"] == true
+            && r["evaluation"]["final_position_error_m"].as_f64().unwrap() <= 0.01
+            && r["evaluation"]["duration_s"].as_f64().unwrap() <= 12.0;
+        assert_eq!(c["lesson"]["met"], met, "{r}");
+        moves.push(r);
+    }
+    // Refused before anything is chosen or moves: the fields the coordinator chooses, and
+    // requirements that say nothing.
+    let both = task(
+        &s,
+        "move",
+        json!({"joint_rad": goals[0], "require": require, "speed_fraction": 0.5}),
+        30,
+    );
+    assert_eq!(both["ok"], false);
+    assert_eq!(both["error"]["field"], "speed_fraction", "{both}");
+    let empty = task(
+        &s,
+        "move",
+        json!({"joint_rad": goals[0], "require": {}}),
+        30,
+    );
+    assert_eq!(empty["error"]["field"], "require", "{empty}");
+    // The history: each move with its choice beside it, after the controller switch it ran.
+    let answered = task(&s, "history", json!({"task": "move"}), 30);
+    let rows = answered["tasks"].as_array().unwrap();
+    assert_eq!(rows.len(), 3, "{answered}");
+    for (row, reply) in rows.iter().zip(&moves) {
+        assert_eq!(row["task_id"], reply["task_id"]);
+        assert_eq!(row["choice"], reply["coordinator"], "{row}");
+    }
+    let switches = task(&s, "history", json!({"task": "controller"}), 30);
+    assert_eq!(switches["tasks"].as_array().unwrap().len(), 3, "{switches}");
+    let _ = std::fs::remove_file(&history);
+}
+
 /// `puma serve`'s simulated cameras on the network: the `fixed` camera sees the tag on the
 /// table from power-on; its detections arrive every frame in the documented form, stamped
 /// `frame / 30 s` on the arm's clock; its images arrive at a lower rate with the same frame

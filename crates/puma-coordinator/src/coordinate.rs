@@ -16,6 +16,17 @@ pub trait AutomatonStore {
     fn save(&mut self, key: &str, automaton: &LearningAutomaton) -> Result<(), String>;
 }
 
+/// A boxed store (the task node's, behind a trait object) is a store.
+impl<S: AutomatonStore + ?Sized> AutomatonStore for Box<S> {
+    fn load(&mut self, key: &str) -> Result<Option<LearningAutomaton>, String> {
+        (**self).load(key)
+    }
+
+    fn save(&mut self, key: &str, automaton: &LearningAutomaton) -> Result<(), String> {
+        (**self).save(key, automaton)
+    }
+}
+
 /// Why a decision or its lesson failed.
 #[derive(Debug, Clone, PartialEq, Error)]
 pub enum CoordinationError {

@@ -253,6 +253,20 @@ impl History {
         Ok(())
     }
 
+    /// Notes the coordinator's `choice` on the newest task numbered `task_id` (task numbers
+    /// start again with each task node); returns whether there was one.
+    pub fn note_choice(&mut self, task_id: u64, choice: &Value) -> Result<bool, HistoryError> {
+        let changed = self
+            .conn
+            .execute(
+                "UPDATE tasks SET choice = ?1
+                 WHERE id = (SELECT max(id) FROM tasks WHERE task_id = ?2)",
+                params![choice.to_string(), task_id as i64],
+            )
+            .map_err(|e| self.sqlite(e))?;
+        Ok(changed == 1)
+    }
+
     /// SQLite's own check of the file (`PRAGMA integrity_check`): `ok`, or what is wrong.
     pub fn integrity_check(&self) -> Result<String, HistoryError> {
         self.conn

@@ -23,6 +23,7 @@
 
 mod cameras;
 mod control;
+mod coordinated;
 mod keys;
 mod remote;
 mod session;
@@ -33,6 +34,7 @@ pub use control::{
     ControlNode, TeleopCommand, MAX_TELEOP_ANGULAR_RAD_S, MAX_TELEOP_JOINT_RAD_S,
     MAX_TELEOP_LINEAR_M_S,
 };
+pub use coordinated::{ChoiceNotes, Coordination};
 pub use keys::Keys;
 /// The camera nodes' messages (defined beside the camera model, read here and by the tasks).
 pub use puma_vision::messages::{

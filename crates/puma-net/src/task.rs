@@ -12,6 +12,7 @@ use puma_tasks::{HistoryReader, TaskError, TaskExecutor};
 use zenoh::sample::SampleKind;
 use zenoh::Wait;
 
+use crate::coordinated::Coordination;
 use crate::keys::Keys;
 
 fn reply(query: &zenoh::query::Query, text: String) {
@@ -44,6 +45,13 @@ fn failure(name: &str, e: TaskError) -> String {
         "evaluation": null,
     })
     .to_string()
+}
+
+/// The body of a move that states requirements (`"require"`), if this is one.
+fn coordinated_body(payload: &[u8]) -> Option<serde_json::Value> {
+    let value: serde_json::Value = serde_json::from_slice(payload).ok()?;
+    value.get("require")?;
+    Some(value)
 }
 
 /// The answer to a `history` query: `{"version", "task": "history", "ok": true, "tasks": [...]}`
@@ -111,17 +119,19 @@ impl TaskNode {
         executor: TaskExecutor,
         serve_plan: bool,
     ) -> anyhow::Result<Self> {
-        Self::start_with_history(session, keys, executor, serve_plan, None)
+        Self::start_with_history(session, keys, executor, serve_plan, None, None)
     }
 
     /// As [`TaskNode::start`], also answering `task/history` from `history` (refused, saying
-    /// so, without one).
+    /// so, without one) and running the moves that state requirements through `coordination`
+    /// (refused without one).
     pub fn start_with_history(
         session: &zenoh::Session,
         keys: &Keys,
         executor: TaskExecutor,
         serve_plan: bool,
         history: Option<Arc<dyn HistoryReader>>,
+        coordination: Option<Arc<Coordination>>,
     ) -> anyhow::Result<Self> {
         let executor = Arc::new(executor);
         let events = Arc::new(
@@ -144,6 +154,27 @@ impl TaskNode {
                     }
                     if name == "history" {
                         return reply(&query, history_reply(history.as_deref(), &payload(&query)));
+                    }
+                    if name == "move" {
+                        if let Some(body) = coordinated_body(&payload(&query)) {
+                            let Some(coordination) = coordination.clone() else {
+                                let e = TaskError::rejected(
+                                    "this task node has no coordinator (it keeps no history)",
+                                );
+                                return reply(&query, failure("move", e));
+                            };
+                            // Two primitive tasks one after the other: on a thread of its own.
+                            let executor = executor.clone();
+                            let spawned = std::thread::Builder::new()
+                                .name("puma-coordinated".into())
+                                .spawn(move || {
+                                    reply(&query, coordination.run(&executor, &body));
+                                });
+                            if let Err(e) = spawned {
+                                eprintln!("task node: a coordinated move could not start: {e}");
+                            }
+                            return;
+                        }
                     }
                     let request = match parse_task(&name, &payload(&query)) {
                         Ok(r) => r,
