@@ -213,6 +213,10 @@ pub struct HistoryQuery {
     /// CSV with a header: the columns of the table.
     #[arg(long)]
     pub csv: bool,
+    /// Also draw the performance figure of the motions listed into STEM.png and STEM.svg: per
+    /// controller and speed, box plots of the final position error and the duration.
+    #[arg(long, value_name = "STEM")]
+    pub plot: Option<PathBuf>,
 }
 
 /// `puma history`.
@@ -237,6 +241,18 @@ pub fn run(q: &HistoryQuery) -> anyhow::Result<()> {
         ok: q.ok,
         limit: q.limit,
     })?;
+    if let Some(stem) = &q.plot {
+        let groups = performance_groups(&records);
+        let written = puma_experiment::plots::write_history_figure(
+            stem,
+            &format!("{}: the motions of {} tasks", q.db.display(), records.len()),
+            &groups,
+        )
+        .context("--plot")?;
+        for f in written {
+            eprintln!("wrote {}", f.display());
+        }
+    }
     if q.json {
         for r in &records {
             println!("{}", serde_json::to_string(r)?);
@@ -265,14 +281,67 @@ pub fn run(q: &HistoryQuery) -> anyhow::Result<()> {
         "{:>7} {:<14} {:>17} {:<5} {:<12} {:>10} {:>22} {:>9}",
         header[0], header[1], header[2], header[3], header[4], header[5], header[6], header[7]
     );
+    // The table rounds what the CSV and the JSON give in full.
+    let rounded = |text: &str, decimals: usize| {
+        text.parse::<f64>()
+            .map_or(text.to_string(), |v| format!("{v:.decimals$}"))
+    };
     for r in &rows {
         println!(
             "{:>7} {:<14} {:>17} {:<5} {:<12} {:>10} {:>22} {:>9}",
-            r[0], r[1], r[2], r[3], r[4], r[5], r[6], r[7]
+            r[0],
+            r[1],
+            r[2],
+            r[3],
+            r[4],
+            rounded(&r[5], 3),
+            rounded(&r[6], 6),
+            rounded(&r[7], 1)
         );
     }
     eprintln!("{} tasks in {}", rows.len(), q.db.display());
     Ok(())
+}
+
+/// The motions among `records` (the tasks with an evaluation; the failed ones counted apart),
+/// grouped by how they ran:
+/// `controller@speed_fraction` where the request gave a speed, the controller alone otherwise;
+/// groups in the order they first ran.
+fn performance_groups(records: &[TaskRecord]) -> Vec<puma_experiment::plots::PerformanceGroup> {
+    let mut groups: Vec<puma_experiment::plots::PerformanceGroup> = Vec::new();
+    for r in records {
+        let Some(e) = r.evaluation.as_ref() else {
+            continue;
+        };
+        let (Some(error_m), Some(duration_s)) = (
+            e["final_position_error_m"].as_f64(),
+            e["duration_s"].as_f64(),
+        ) else {
+            continue;
+        };
+        let controller = r.controller.as_deref().unwrap_or("?");
+        let label = match r.request["speed_fraction"].as_f64() {
+            Some(s) => format!("{controller}@{s}"),
+            None => controller.to_string(),
+        };
+        let index = match groups.iter().position(|g| g.label == label) {
+            Some(i) => i,
+            None => {
+                groups.push(puma_experiment::plots::PerformanceGroup {
+                    label,
+                    ..Default::default()
+                });
+                groups.len() - 1
+            }
+        };
+        if r.ok {
+            groups[index].final_position_error_mm.push(error_m * 1e3);
+            groups[index].duration_s.push(duration_s);
+        } else {
+            groups[index].failed += 1;
+        }
+    }
+    groups
 }
 
 /// A task's row of the table and CSV (empty where it has no evaluation).

@@ -17,7 +17,9 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use puma_traj::knots::Interpolation;
 
+mod history;
 mod vision;
+pub use history::{five_numbers, write_history_figure, PerformanceGroup};
 pub use vision::write_visual_servo_figures;
 
 /// One controller's run of the experiment, sampled every servo tick; time from the start of

@@ -476,6 +476,16 @@ fn puma_history_lists_filters_and_refuses_saying_why() {
     );
     assert_eq!(csv[1], "1,calibrate,1800000001.000,true,pd,,,");
     assert_eq!(csv[2], "2,move,1800000002.000,true,ct,3,0.00025,41.5");
+    let stem = dir.join("figures").join("performance");
+    let plotted = puma_raw(
+        &["history", "--db", db_arg, "--plot", stem.to_str().unwrap()],
+        "",
+    );
+    assert_eq!(plotted.code(), 0, "{}", plotted.stderr);
+    let svg = std::fs::read_to_string(stem.with_extension("svg")).unwrap();
+    // The one motion with an evaluation, under its controller.
+    assert!(svg.contains("ct (1)"), "the move's group is labelled");
+    assert!(stem.with_extension("png").exists());
     let table = puma_raw(&["history", "--db", db_arg, "--controller", "pd"], "");
     assert_eq!(table.code(), 0);
     assert_eq!(table.stdout.lines().count(), 2, "{}", table.stdout);
