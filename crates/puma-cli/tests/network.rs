@@ -972,6 +972,13 @@ fn puma_serve_drives_the_arm_through_the_emulated_card() {
     }
 }
 
+/// The arm's state name now: the state topic's next sample.
+fn state_now(s: &zenoh::Session) -> String {
+    let watch = StateWatch::new(s, "puma560");
+    let v = watch.wait_for("a state", Duration::from_secs(10), |_| true);
+    v["state"].as_str().unwrap_or_default().to_string()
+}
+
 /// Moves that state requirements instead of an algorithm: the coordinator chooses the
 /// controller and the speed, says why (every alternative's probability and trials, the
 /// entropy), learns from each evaluation, and the history keeps its choice beside the move.
@@ -1018,22 +1025,32 @@ fn moves_that_state_requirements_are_chosen_by_the_coordinator_and_taught_by_the
         let chosen = format!(
             "{}@{}",
             choice["chosen"]["controller"].as_str().unwrap(),
-            choice["chosen"]["speed_fraction"]
+            choice["chosen"]["speed_fraction"].as_f64().unwrap()
         );
         assert_eq!(
             alternatives[choice["index"].as_u64().unwrap() as usize]["name"],
             chosen
         );
         assert!(choice["entropy_bits"].as_f64().unwrap() <= 4.0 + 1e-12);
-        assert_eq!(
-            r["evaluation"]["controller"], choice["chosen"]["controller"],
-            "{r}"
-        );
+        if r["evaluation"].is_object() {
+            assert_eq!(
+                r["evaluation"]["controller"], choice["chosen"]["controller"],
+                "{r}"
+            );
+        }
         // What the run taught: met or not as its evaluation says.
         let met = r["ok"] == true
             && r["evaluation"]["final_position_error_m"].as_f64().unwrap() <= 0.01
             && r["evaluation"]["duration_s"].as_f64().unwrap() <= 12.0;
         assert_eq!(c["lesson"]["met"], met, "{r}");
+        // A choice may fault (pd at full speed can leave its path): the next move starts
+        // from a reset, calibrated again if the fault asked for it.
+        if r["ok"] != true {
+            task(&s, "reset", json!({}), 60);
+            if state_now(&s) == "powered-off" {
+                assert_eq!(task(&s, "calibrate", json!({}), 120)["ok"], true);
+            }
+        }
         moves.push(r);
     }
     // Refused before anything is chosen or moves: the fields the coordinator chooses, and
