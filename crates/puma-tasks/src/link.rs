@@ -97,22 +97,30 @@ impl<C: ControllerSet + From<AnyController>> LocalArm<C> {
         }
     }
 
-    /// Waits (at most the command timeout) until the published status satisfies `done`.
-    fn wait_for_state(&self, done: impl Fn(&puma_servo::Status) -> bool) -> Result<(), TaskError> {
+    /// Waits (at most the command timeout) until the published status satisfies `done`, and
+    /// returns that status; on timeout the error says the loop did not `what`.
+    fn wait_for_state(
+        &self,
+        what: &str,
+        done: impl Fn(&puma_servo::Status) -> bool,
+    ) -> Result<puma_servo::Status, TaskError> {
         let started = Instant::now();
-        while !done(&self.status()) {
+        loop {
+            let now = self.status();
+            if done(&now) {
+                return Ok(now);
+            }
             if lock(&self.thread).as_ref().is_none_or(|t| !t.is_running()) {
                 return Err(TaskError::link("the servo loop is not running"));
             }
             if started.elapsed() > COMMAND_TIMEOUT {
                 return Err(TaskError::link(format!(
-                    "the servo loop did not publish its new state within {} s",
+                    "the servo loop did not {what} within {} s",
                     COMMAND_TIMEOUT.as_secs()
                 )));
             }
             std::thread::sleep(Duration::from_micros(200));
         }
-        Ok(())
     }
 
     /// Sends a command and waits until the loop has taken it; a refusal is an error.
@@ -123,31 +131,18 @@ impl<C: ControllerSet + From<AnyController>> LocalArm<C> {
         if handle.send(command).is_err() {
             return Err(TaskError::busy("the servo loop's command queue is full"));
         }
-        let started = Instant::now();
-        loop {
-            let now = self.status();
-            if now.commands_handled > before.commands_handled {
-                if now.rejected_commands > before.rejected_commands {
-                    let why = now
-                        .last_rejection
-                        .as_ref()
-                        .map(rejection_text)
-                        .unwrap_or_else(|| "refused".into());
-                    return Err(TaskError::rejected(why));
-                }
-                return Ok(());
-            }
-            if lock(&self.thread).as_ref().is_none_or(|t| !t.is_running()) {
-                return Err(TaskError::link("the servo loop is not running"));
-            }
-            if started.elapsed() > COMMAND_TIMEOUT {
-                return Err(TaskError::link(format!(
-                    "the servo loop did not take the command within {} s",
-                    COMMAND_TIMEOUT.as_secs()
-                )));
-            }
-            std::thread::sleep(Duration::from_micros(200));
+        let now = self.wait_for_state("take the command", |now| {
+            now.commands_handled > before.commands_handled
+        })?;
+        if now.rejected_commands > before.rejected_commands {
+            let why = now
+                .last_rejection
+                .as_ref()
+                .map(rejection_text)
+                .unwrap_or_else(|| "refused".into());
+            return Err(TaskError::rejected(why));
         }
+        Ok(())
     }
 }
 
@@ -270,7 +265,9 @@ impl<C: ControllerSet + From<AnyController>> LocalArm<C> {
                         // The loop hands the outcome over inside its tick and publishes that
                         // tick's status after it: the reply waits for the status that shows
                         // the calibration over, so a task sent next sees the arm holding.
-                        self.wait_for_state(|s| s.state != puma_servo::ServoState::Calibrating)?;
+                        self.wait_for_state("publish the calibration's end", |s| {
+                            s.state != puma_servo::ServoState::Calibrating
+                        })?;
                         return match outcome {
                             Ok(report) => {
                                 let summary = CalibrationSummary {
