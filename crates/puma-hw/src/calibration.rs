@@ -16,6 +16,8 @@
 //!    disagrees with the encoders and the joint is refused).
 //! 4. **Offset.** The latched count is exactly the count at that index angle, which gives the
 //!    encoder offset to within one count.
+//! 5. **Stop.** The joint's setpoint slows to rest under the ramp's acceleration; the run ends
+//!    once every joint is at rest, so that the loop takes over an arm that is not moving.
 //!
 //! All selected joints search together, or one after the other (`sequential`). A joint is
 //! refused, with the reason, when its potentiometer reads a rail (open circuit), disagrees with
@@ -31,6 +33,11 @@ use crate::encoder::EncoderBank;
 use crate::io::{ArmIo, CycleClock, IoError, RawInputs, RawOutputs, N_JOINTS};
 use crate::state::VelocityFilter;
 use crate::HwFault;
+
+/// The least time the servo holds the stopped setpoints before the run may end (s): about four
+/// time constants of its derivative action on joint 1 (`kd / kp` = 29 ms with the default
+/// gains), so the stop's transient has died out, and the velocity filter's lag (3 ms) with it.
+const SERVO_SETTLE_S: f64 = 0.1;
 
 /// Settings of a calibration run.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -65,6 +72,12 @@ pub struct CalibrationOptions {
     /// reaches the search speed in about 0.1 s instead of stepping to it, so it stays within
     /// the supervisor's setpoint acceleration and jerk bounds.
     pub ramp_acceleration_rad_s2: f64,
+    /// The run ends once every joint's setpoint has stopped and every joint is slower than
+    /// this (rad/s), so that whoever takes over holds an arm at rest: a handover while a joint
+    /// still slides steps its torque from the search's to the hold's, and the collision
+    /// observer cannot tell the joint sticking from an obstacle. A joint dithering by a count
+    /// does not keep the run going: `settle_s` after the setpoints stopped it ends anyway.
+    pub rest_speed_rad_s: f64,
 }
 
 impl Default for CalibrationOptions {
@@ -86,6 +99,7 @@ impl Default for CalibrationOptions {
             ki: [1400.0, 2200.0, 800.0, 80.0, 60.0, 80.0],
             timeout_s: 60.0,
             ramp_acceleration_rad_s2: 0.5,
+            rest_speed_rad_s: 0.01,
         }
     }
 }
@@ -293,6 +307,8 @@ pub struct Calibrator {
     results: [Option<Result<JointCalibration, CalibrationError>>; N_JOINTS],
     settled: bool,
     stopped: bool,
+    /// When every joint's search was over and every setpoint had stopped (s since the start).
+    at_rest_since_s: Option<f64>,
 }
 
 /// What one tick asks for, and what it saw.
@@ -351,6 +367,7 @@ impl Calibrator {
             results: [const { None }; N_JOINTS],
             settled: false,
             stopped: false,
+            at_rest_since_s: None,
         }
     }
 
@@ -477,11 +494,21 @@ impl Calibrator {
                 o.kp[i] * e + o.kd[i] * (self.ramp[i].qd_rad_s - qd[i]) + self.integral[i] + ff[i];
         }
         let dac = self.conversion.torque_to_dac(&torque);
-        let finished = !self.stopped
+        let searches_over = !self.stopped
             && self
                 .phase
                 .iter()
-                .all(|p| matches!(p, JointPhase::Idle | JointPhase::Done));
+                .all(|p| matches!(p, JointPhase::Idle | JointPhase::Done))
+            && self.ramp.iter().all(|r| r.qd_rad_s == 0.0);
+        let finished = if searches_over {
+            let since = *self.at_rest_since_s.get_or_insert(now);
+            let held_s = now - since;
+            (held_s >= SERVO_SETTLE_S && qd.iter().all(|v| v.abs() < self.options.rest_speed_rad_s))
+                || held_s >= self.options.settle_s
+        } else {
+            self.at_rest_since_s = None;
+            false
+        };
         Ok(CalibrationStep {
             outputs: RawOutputs {
                 dac_codes: dac.codes,
@@ -634,8 +661,10 @@ impl Calibrator {
             offset_counts: offset.round() as i64,
             time_s: now,
         }));
+        // The joint's setpoint slows down under the ramp's acceleration from here (the last
+        // arm of `advance_searches`): a stop at once would step the torque while the joint
+        // slides.
         self.phase[i] = JointPhase::Done;
-        self.ramp[i].stop_at(rel_rad);
     }
 
     /// The report (call once the run is finished), with the encoder bank whose extended counts

@@ -365,3 +365,28 @@ fn switching_controllers_is_bumpless() {
     s.run_for(1.0);
     assert!((JointVector::from(s.status().tau)[1] - other[1]).abs() < 0.5);
 }
+
+#[test]
+fn a_calibration_hands_the_loop_an_arm_at_rest() {
+    // The last joint to find its index was still searching when the run ended: the hold then
+    // stepped its torque while it slid, which the collision observer took for an obstacle on
+    // a slow machine (200 Hz through the emulated card).
+    for rate_hz in [1000.0, 200.0] {
+        for seed in 1..=4 {
+            let config = ServoConfig {
+                rate_hz,
+                ..ServoConfig::default()
+            };
+            let mut s = calibrated(seed, &[], config);
+            // The run ends below 0.01 rad/s as its filtered velocity measures it; the truth
+            // may differ by the filter's lag and a count (the searches ran at 0.04-0.06).
+            let qd = s.arm().plant().state().qd;
+            assert!(
+                qd.amax() < 0.02,
+                "{rate_hz} Hz, seed {seed}: the arm moves at {qd:?} rad/s at the handover"
+            );
+            s.run_for(1.0);
+            assert_eq!(s.state(), ServoState::Holding, "{rate_hz} Hz, seed {seed}");
+        }
+    }
+}

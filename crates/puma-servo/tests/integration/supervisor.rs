@@ -365,7 +365,12 @@ fn calibration_runs_under_the_supervisor_for_every_injectable_fault() {
             plant.current_a
         );
         for i in 0..3 {
-            assert!(plant.qd[i].abs() < 1e-3, "{spec}: joint {} moving", i + 1);
+            assert!(
+                plant.qd[i].abs() < 1e-3,
+                "{spec}: joint {} moving at {} rad/s",
+                i + 1,
+                plant.qd[i]
+            );
         }
     }
 }
