@@ -1,12 +1,12 @@
 //! The evaluation history on the command line: the task node's journal into the database
 //! (`HistoryJournal`, for `puma serve` and `puma node task`) and `puma history`, which reads it.
 
-use std::path::{Path, PathBuf};
-use std::sync::Mutex;
+use std::path::PathBuf;
 
 use anyhow::Context;
 use puma_history::{Filter, History, TaskRecord};
-use puma_tasks::{HistoryReader, JournalEntry, TaskError, TaskJournal};
+pub use puma_history::{HistoryJournal, HistoryQueries};
+use puma_tasks::Coordination;
 use serde_json::{json, Value};
 
 /// Where the task node keeps its history by default.
@@ -23,164 +23,32 @@ pub struct HistoryArgs {
     pub no_history: bool,
 }
 
-/// The journal of a task node: each finished task into the history database, with the
-/// parameter set and the plant it ran on, and the gains of the last controller switch.
-pub struct HistoryJournal {
-    history: History,
-    params: String,
+/// Opens (creating it and its folder) the journal of `args`, or `None` with `--no-history`;
+/// `params` names the controllers' parameter set, `plant` describes the arm.
+pub fn open_journal(
+    args: &HistoryArgs,
+    params: &str,
     plant: Value,
-    /// The last successful `controller` request: its controller and body (the gains).
-    last_switch: Option<(String, Value)>,
-}
-
-impl HistoryJournal {
-    /// Opens (creating it and its folder) the database of `args`, or `None` with
-    /// `--no-history`; `params` names the controllers' parameter set, `plant` describes the
-    /// arm.
-    pub fn open(args: &HistoryArgs, params: &str, plant: Value) -> anyhow::Result<Option<Self>> {
-        if args.no_history {
-            return Ok(None);
-        }
-        if let Some(dir) = args.history.parent().filter(|d| !d.as_os_str().is_empty()) {
-            std::fs::create_dir_all(dir)
-                .with_context(|| format!("--history: creating {}", dir.display()))?;
-        }
-        let history = History::open(&args.history).context("--history")?;
-        Ok(Some(Self {
-            history,
-            params: params.to_string(),
-            plant,
-            last_switch: None,
-        }))
+) -> anyhow::Result<Option<HistoryJournal>> {
+    if args.no_history {
+        return Ok(None);
     }
-
-    /// The database file.
-    pub fn path(&self) -> &Path {
-        self.history.path()
+    if let Some(dir) = args.history.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .with_context(|| format!("--history: creating {}", dir.display()))?;
     }
-}
-
-impl TaskJournal for HistoryJournal {
-    fn record(&mut self, e: &JournalEntry<'_>) -> Result<(), String> {
-        let outcome = serde_json::to_value(e.outcome).map_err(|err| err.to_string())?;
-        let evaluation = outcome.get("evaluation").filter(|v| !v.is_null()).cloned();
-        let controller = evaluation
-            .as_ref()
-            .and_then(|v| v["controller"].as_str())
-            .or(e.controller)
-            .map(str::to_string);
-        if e.task == "controller" && e.outcome.ok {
-            if let Some(name) = e.request["name"].as_str() {
-                let mut gains = e.request.clone();
-                if let Some(o) = gains.as_object_mut() {
-                    o.remove("version");
-                    o.remove("name");
-                }
-                self.last_switch = Some((name.to_string(), gains));
-            }
-        }
-        let gains = match (&self.last_switch, &controller) {
-            (Some((name, gains)), Some(c)) if name == c => Some(gains.clone()),
-            _ => None,
-        };
-        let record = TaskRecord {
-            id: 0,
-            task_id: e.task_id,
-            task: e.task.to_string(),
-            started_unix_s: e.started_unix_s,
-            finished_unix_s: e.finished_unix_s,
-            ok: e.outcome.ok,
-            controller,
-            gains,
-            request: e.request.clone(),
-            plan: outcome.get("plan").filter(|v| !v.is_null()).cloned(),
-            evaluation,
-            outcome,
-            params: self.params.clone(),
-            plant: self.plant.clone(),
-            choice: None,
-        };
-        self.history
-            .record(&record)
-            .map(|_| ())
-            .map_err(|err| err.to_string())
-    }
-}
-
-/// Most tasks one network `history` query returns, and how many without a `limit`: a reply is
-/// one message (a task's row is a few kB with its evaluation).
-pub const QUERY_LIMIT_MAX: u64 = 1000;
-/// Tasks a network `history` query returns without a `limit`: the newest.
-pub const QUERY_LIMIT_DEFAULT: u64 = 100;
-
-/// The task node's answers to the network's `history` query, from a connection of their own to
-/// the journal's database (WAL: reading never blocks the journal's writes).
-pub struct HistoryQueries(Mutex<History>);
-
-impl HistoryQueries {
-    /// Opens the database of `journal` again, for reading.
-    pub fn open(journal: &HistoryJournal) -> anyhow::Result<Self> {
-        Ok(Self(Mutex::new(History::open(journal.path())?)))
-    }
-}
-
-impl HistoryReader for HistoryQueries {
-    fn query(&self, filter: &Value) -> Result<Vec<Value>, TaskError> {
-        let mut filter: Filter = serde_json::from_value(filter.clone())
-            .map_err(|e| TaskError::invalid("history", e.to_string()))?;
-        filter
-            .validate()
-            .map_err(|e| TaskError::invalid("history", e))?;
-        match filter.limit {
-            None => filter.limit = Some(QUERY_LIMIT_DEFAULT),
-            Some(n) if n > QUERY_LIMIT_MAX => {
-                return Err(TaskError::invalid(
-                    "limit",
-                    format!(
-                    "{n}: at most {QUERY_LIMIT_MAX} tasks a query (`puma history` reads them all)"
-                ),
-                ))
-            }
-            Some(_) => {}
-        }
-        let history = self.0.lock().unwrap_or_else(|e| e.into_inner());
-        let records = history
-            .query(&filter)
-            .map_err(|e| TaskError::link(e.to_string()))?;
-        records
-            .iter()
-            .map(|r| serde_json::to_value(r).map_err(|e| TaskError::link(e.to_string())))
-            .collect()
-    }
-}
-
-/// The coordinator of a task node that keeps a history: its automata and its choices in the
-/// journal's database (connections of their own).
-pub fn coordination(journal: &HistoryJournal) -> anyhow::Result<puma_net::Coordination> {
-    let store = History::open(journal.path())?;
-    let notes = ChoiceNotesIn(History::open(journal.path())?);
-    // The draws differ from one node's run to the next; what is learned is in the file.
-    let seed = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(1, |d| d.as_nanos() as u64);
-    Ok(puma_net::Coordination::new(
-        Box::new(store),
-        Some(Box::new(notes)),
-        seed,
+    Ok(Some(
+        HistoryJournal::open(&args.history, params, plant).context("--history")?,
     ))
 }
 
-/// The coordinator's choices noted beside their tasks.
-struct ChoiceNotesIn(History);
-
-impl puma_net::ChoiceNotes for ChoiceNotesIn {
-    fn note(&mut self, task_id: u64, choice: &Value) -> Result<(), String> {
-        match self.0.note_choice(task_id, choice) {
-            Ok(true) => Ok(()),
-            Ok(false) => Err(format!("no task {task_id} in the history")),
-            Err(e) => Err(e.to_string()),
-        }
-    }
+/// The coordinator of a task node that keeps a history. Its draws differ from one node's run
+/// to the next; what is learned is in the file.
+pub fn coordination(journal: &HistoryJournal) -> anyhow::Result<Coordination> {
+    let seed = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(1, |d| d.as_nanos() as u64);
+    Ok(puma_history::coordination(journal, seed)?)
 }
 
 /// `puma history`'s options.

@@ -77,6 +77,9 @@ enum Scenario {
     Force,
     /// Vision: hand-eye calibration, IBVS and PBVS, tracking a moving tag.
     VisualServo,
+    /// The coordinator learning which controller and speed meet a requirement, against fixed
+    /// choices and an oracle from exhaustive trials.
+    Learn,
 }
 
 #[derive(Subcommand, Debug)]
@@ -135,9 +138,17 @@ enum Command {
     Experiment {
         /// `paper` (default): Table 2 with every controller; `force`: force control with the
         /// probe on the wrist sensor, impedance and hybrid control on the rubber pad and the
-        /// hard table (guarded approach, press, slide, hold, retract), at 1 kHz.
+        /// hard table (guarded approach, press, slide, hold, retract), at 1 kHz; `visual-servo`:
+        /// hand-eye calibration, IBVS, PBVS and tracking with the flange camera; `learn`: moves
+        /// to seeded random goals with a requirement, the coordinator choosing controller and
+        /// speed, against every alternative's exhaustive trials (the fixed choices and the
+        /// oracle), at 1 kHz, the history in DIR/history.sqlite.
         #[arg(long, value_enum, default_value = "paper")]
         scenario: Scenario,
+        /// Tasks of each run of `--scenario learn`.
+        #[arg(long, value_name = "N", default_value_t = puma_experiment::learn::DEFAULT_TRIALS,
+              value_parser = clap::value_parser!(usize))]
+        trials: usize,
         /// Knot file (TOML or JSON); default the paper's Table 2.
         #[arg(long, value_name = "FILE")]
         knots: Option<PathBuf>,
@@ -411,6 +422,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         }
         Command::Experiment {
             scenario,
+            trials,
             knots,
             rate,
             out,
@@ -480,6 +492,27 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 if !(m.ibvs.converged && m.pbvs.converged) {
                     eprintln!("puma experiment: a visual-servo run did not converge");
                     return Ok(ExitCode::from(1));
+                }
+                return Ok(ExitCode::SUCCESS);
+            }
+            if scenario != Scenario::Learn && trials != puma_experiment::learn::DEFAULT_TRIALS {
+                bail!("--trials {trials}: only --scenario learn has trials");
+            }
+            if scenario == Scenario::Learn {
+                if !(1..=10_000).contains(&trials) {
+                    bail!("--trials {trials}: must be between 1 and 10000");
+                }
+                let (metrics, files) = puma_experiment::learn::run(&model, &options, trials)?;
+                if json {
+                    println!("{}", serde_json::to_string(&metrics)?);
+                } else {
+                    print!("{}", puma_experiment::learn::markdown(&metrics));
+                    println!(
+                        "\n{} files in {} ({:.1} s)",
+                        files.len(),
+                        options.out.display(),
+                        started.elapsed().as_secs_f64()
+                    );
                 }
                 return Ok(ExitCode::SUCCESS);
             }

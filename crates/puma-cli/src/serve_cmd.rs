@@ -396,7 +396,7 @@ pub fn serve(
     let planner = PlannerNode::start(&session, &keys, model.clone())?;
     // The vision tasks hear the cameras on the network, this process's and any other's.
     let camera_feed = CameraSubscriber::start(&session, &keys)?;
-    let journal = HistoryJournal::open(
+    let journal = crate::history_cmd::open_journal(
         history_args,
         &model.params().name,
         crate::history_cmd::plant_of(
@@ -569,7 +569,7 @@ pub fn task_node(
 ) -> anyhow::Result<()> {
     let model = &with_tool(model, load_tool(tool)?.as_ref());
     // The arm is the control node's, elsewhere: the history names the network's arm.
-    let journal = HistoryJournal::open(
+    let journal = crate::history_cmd::open_journal(
         history_args,
         &model.params().name,
         serde_json::json!({"control_node": "remote", "arm": net.arm}),

@@ -41,9 +41,11 @@ pub enum AutomatonError {
 ///
 /// where `S_i = (successes_i + 1) / (trials_i + 2)` is alternative `i`'s estimated probability
 /// of meeting the requirements (Laplace's rule: an untried alternative counts as even odds, so
-/// it is not written off before it has run), `C_i` its mean cost over the trials that met them
-/// and `C*` the lowest such mean cost of any alternative (the factor is 1 for an alternative
-/// without a success yet). The reward goes to the estimated best on every trial, not only to the
+/// it is not written off before it has run), `C_i` its mean cost over its trials (those that
+/// met the requirements and those that did not: a mean over the met ones only would make an
+/// alternative that fails the long tasks look cheap), and `C*` the lowest mean cost of an
+/// alternative that has met them (the factor is at most 1, and 1 for an alternative without a
+/// cost yet). The reward goes to the estimated best on every trial, not only to the
 /// one that ran: the scheme converges in tens of trials where plain reward–inaction needs
 /// thousands, and, being epsilon-optimal, ends on the best alternative with a probability that
 /// goes to 1 as `a` goes to 0. The probabilities stay a distribution; the drawing keeps
@@ -54,6 +56,9 @@ pub struct LearningAutomaton {
     probabilities: Vec<f64>,
     trials: Vec<u64>,
     successes: Vec<u64>,
+    /// The trials that had a cost (a finite, positive one), and its sum.
+    #[serde(default)]
+    costed: Vec<u64>,
     cost_sum: Vec<f64>,
 }
 
@@ -71,23 +76,33 @@ impl LearningAutomaton {
             probabilities: vec![1.0 / n as f64; n],
             trials: vec![0; n],
             successes: vec![0; n],
+            costed: vec![0; n],
             cost_sum: vec![0.0; n],
         })
     }
 
     /// Checks a state read back from storage: as many entries everywhere, probabilities that
-    /// are a distribution, a step in (0, 1).
-    pub fn validated(self) -> Result<Self, AutomatonError> {
+    /// are a distribution, a step in (0, 1). A state from before the costed trials were
+    /// counted summed the costs of its successes only: they are its costed trials.
+    pub fn validated(mut self) -> Result<Self, AutomatonError> {
         let n = self.probabilities.len();
+        if self.costed.is_empty() {
+            self.costed = self.successes.clone();
+        }
         if n == 0 {
             return Err(AutomatonError::NoAlternatives);
         }
         if !(self.step > 0.0 && self.step < 1.0) {
             return Err(AutomatonError::Step(self.step));
         }
-        if [self.trials.len(), self.successes.len(), self.cost_sum.len()]
-            .iter()
-            .any(|&len| len != n)
+        if [
+            self.trials.len(),
+            self.successes.len(),
+            self.costed.len(),
+            self.cost_sum.len(),
+        ]
+        .iter()
+        .any(|&len| len != n)
         {
             return Err(AutomatonError::Inconsistent(format!(
                 "{n} probabilities but counts of other lengths"
@@ -112,6 +127,12 @@ impl LearningAutomaton {
             return Err(AutomatonError::Inconsistent(format!(
                 "alternative {i}: {} successes in {} trials",
                 self.successes[i], self.trials[i]
+            )));
+        }
+        if let Some(i) = (0..n).find(|&i| self.costed[i] > self.trials[i]) {
+            return Err(AutomatonError::Inconsistent(format!(
+                "alternative {i}: {} costs in {} trials",
+                self.costed[i], self.trials[i]
             )));
         }
         Ok(self)
@@ -147,15 +168,15 @@ impl LearningAutomaton {
         &self.successes
     }
 
-    /// Each alternative's mean cost over its trials that met the requirements (`None` before
-    /// its first success).
+    /// Each alternative's mean cost over its trials that had one (`None` before the first).
     pub fn mean_cost(&self, i: usize) -> Option<f64> {
-        (self.successes[i] > 0).then(|| self.cost_sum[i] / self.successes[i] as f64)
+        (self.costed[i] > 0).then(|| self.cost_sum[i] / self.costed[i] as f64)
     }
 
     /// The lowest mean cost of any alternative that has met the requirements.
     pub fn best_mean_cost(&self) -> Option<f64> {
         (0..self.len())
+            .filter(|&i| self.successes[i] > 0)
             .filter_map(|i| self.mean_cost(i))
             .min_by(f64::total_cmp)
     }
@@ -182,6 +203,24 @@ impl LearningAutomaton {
             }
         }
         self.len() - 1
+    }
+
+    /// The alternative to run, from `u` uniform in [0, 1), and whether it was an untried one:
+    /// while some alternatives have had no trial, one of them, `u` choosing evenly among them
+    /// (the estimator algorithms' initialisation, Thathachar & Sastry: every estimate rests on
+    /// a trial of its own before the probabilities decide, so that an alternative is not
+    /// passed over for want of a first draw); then [`LearningAutomaton::draw`].
+    pub fn choose(&self, u: f64) -> (usize, bool) {
+        let untried = self.trials.iter().filter(|&&n| n == 0).count();
+        if untried == 0 {
+            return (self.draw(u), false);
+        }
+        let k = ((u.clamp(0.0, 1.0) * untried as f64) as usize).min(untried - 1);
+        let index = (0..self.len())
+            .filter(|&i| self.trials[i] == 0)
+            .nth(k)
+            .unwrap_or(0);
+        (index, true)
     }
 
     /// The most likely alternative (the first of equals).
@@ -221,7 +260,7 @@ impl LearningAutomaton {
     }
 
     /// Alternative `i` ran: it met the requirements or not, at `cost` (counted toward its mean
-    /// cost when it met them; a cost that is not a positive number counts as none). Returns the
+    /// cost either way; a cost that is not a positive number counts as none). Returns the
     /// alternative the probabilities moved toward.
     pub fn reinforce(&mut self, i: usize, met: bool, cost: f64) -> Result<usize, AutomatonError> {
         if i >= self.len() {
@@ -233,9 +272,10 @@ impl LearningAutomaton {
         self.trials[i] += 1;
         if met {
             self.successes[i] += 1;
-            if cost.is_finite() && cost > 0.0 {
-                self.cost_sum[i] += cost;
-            }
+        }
+        if cost.is_finite() && cost > 0.0 {
+            self.costed[i] += 1;
+            self.cost_sum[i] += cost;
         }
         let toward = self.best_estimated();
         for (j, p) in self.probabilities.iter_mut().enumerate() {
@@ -290,6 +330,42 @@ mod tests {
     }
 
     #[test]
+    fn a_missed_trial_s_cost_counts_so_failing_the_long_tasks_does_not_look_cheap() {
+        // On a short task and a long one: alternative 0 meets the short one at cost 2 and
+        // misses the long one at cost 10 (mean 6); alternative 1 meets both, at 3 and 7 (mean
+        // 5). Over its successes only, 0 would cost 2 and look the cheaper.
+        let mut a = LearningAutomaton::uniform(2, 0.1).unwrap();
+        a.reinforce(0, true, 2.0).unwrap();
+        a.reinforce(0, false, 10.0).unwrap();
+        a.reinforce(1, true, 3.0).unwrap();
+        assert_eq!(a.reinforce(1, true, 7.0).unwrap(), 1);
+        assert_eq!(a.mean_cost(0), Some(6.0));
+        assert_eq!(a.mean_cost(1), Some(5.0));
+        assert_eq!(a.best_mean_cost(), Some(5.0));
+        // 0: (1 + 1) / (2 + 2) x 5/6; 1: (2 + 1) / (2 + 2) x 1.
+        assert!((a.estimate(0) - 0.5 * 5.0 / 6.0).abs() < 1e-15);
+        assert!((a.estimate(1) - 0.75).abs() < 1e-15);
+        // A cost that is no number is no cost; an alternative that never met the requirements
+        // sets no best cost, however cheap its misses.
+        let mut b = LearningAutomaton::uniform(2, 0.1).unwrap();
+        b.reinforce(0, false, f64::INFINITY).unwrap();
+        assert_eq!(b.mean_cost(0), None);
+        b.reinforce(0, false, 0.5).unwrap();
+        assert_eq!(b.mean_cost(0), Some(0.5));
+        assert_eq!(b.best_mean_cost(), None);
+    }
+
+    #[test]
+    fn a_state_stored_before_the_costed_trials_were_counted_reads_its_successes_as_them() {
+        let old = r#"{"step":0.1,"probabilities":[0.6,0.4],"trials":[3,1],"successes":[2,0],
+                      "cost_sum":[8.0,0.0]}"#;
+        let a: LearningAutomaton = serde_json::from_str(old).unwrap();
+        let a = a.validated().unwrap();
+        assert_eq!(a.mean_cost(0), Some(4.0));
+        assert_eq!(a.mean_cost(1), None);
+    }
+
+    #[test]
     fn the_entropy_is_log2_n_when_nothing_is_known_and_falls_as_one_alternative_wins() {
         let mut a = LearningAutomaton::uniform(16, 0.1).unwrap();
         assert!((a.entropy_bits() - 4.0).abs() < 1e-12);
@@ -316,6 +392,32 @@ mod tests {
         assert_eq!(a.draw(0.676), 3);
     }
 
+    #[test]
+    fn every_alternative_is_tried_once_before_the_probabilities_decide() {
+        let mut a = LearningAutomaton::uniform(16, 0.05).unwrap();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let mut seen = [false; 16];
+        for _ in 0..16 {
+            let (i, exploring) = a.choose(rng.gen());
+            assert!(exploring && !seen[i], "{i} again");
+            seen[i] = true;
+            // Alternative 0 always meets the requirements: the probabilities pursue it
+            // meanwhile, and the drawing takes over once every alternative has a trial.
+            a.reinforce(i, i == 0, 1.0).unwrap();
+        }
+        assert!(seen.iter().all(|&s| s));
+        let (_, exploring) = a.choose(0.5);
+        assert!(!exploring);
+        // u picks evenly among the untried: the first of three for u < 1/3, the last from 2/3.
+        let mut b = LearningAutomaton::uniform(3, 0.1).unwrap();
+        assert_eq!(b.choose(0.0), (0, true));
+        assert_eq!(b.choose(0.34), (1, true));
+        assert_eq!(b.choose(0.99), (2, true));
+        b.reinforce(1, true, 1.0).unwrap();
+        assert_eq!(b.choose(0.49), (0, true));
+        assert_eq!(b.choose(0.51), (2, true));
+    }
+
     /// The synthetic problem: five alternatives with known success rates and costs. The best
     /// is the one with the highest success rate x (best cost / its cost): alternative 2.
     const SUCCESS: [f64; 5] = [0.3, 0.95, 0.9, 0.6, 0.99];
@@ -328,7 +430,7 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         let mut a = LearningAutomaton::uniform(5, step).unwrap();
         for _ in 0..trials {
-            let i = a.draw(rng.gen());
+            let (i, _) = a.choose(rng.gen());
             let met = rng.gen::<f64>() < SUCCESS[i];
             a.reinforce(i, met, COST[i]).unwrap();
         }

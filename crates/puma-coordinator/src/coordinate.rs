@@ -77,6 +77,9 @@ pub struct Choice {
     pub chosen: Alternative,
     /// Its index among `alternatives`.
     pub index: usize,
+    /// It was drawn among the alternatives without a trial yet (every one runs once before the
+    /// probabilities decide), not from the probabilities.
+    pub exploring: bool,
     /// Every alternative with its probability, trials and estimate at the decision.
     pub alternatives: Vec<AlternativeView>,
     /// The probabilities' entropy (bits).
@@ -149,7 +152,7 @@ impl<S: AutomatonStore> Coordinator<S> {
         requirements.validate()?;
         let key = requirements.key();
         let a = self.automaton(&key)?;
-        let index = a.draw(u);
+        let (index, exploring) = a.choose(u);
         let alternatives = self
             .alternatives
             .alternatives
@@ -168,6 +171,7 @@ impl<S: AutomatonStore> Coordinator<S> {
             key,
             chosen: self.alternatives.alternatives[index].clone(),
             index,
+            exploring,
             alternatives,
             entropy_bits: a.entropy_bits(),
             entropy_max_bits: (a.len() as f64).log2(),

@@ -26,6 +26,9 @@
 //! * [`force`]: the force scenario (`--scenario force`): tare, tool identification, guarded
 //!   approach, press, slide and retract on the pad and the hard table, with impedance and
 //!   hybrid control, through the task layer;
+//! * [`learn`]: the learn scenario (`--scenario learn`): the coordinator's learning automaton
+//!   choosing controller and speed for a hundred moves with a requirement, against fixed
+//!   choices and an oracle from exhaustive trials, every task kept in the history;
 //! * [`plots`]: the figures (PNG and SVG, a bundled font, no system library);
 //! * [`arm`]: which arm a command drives (`--io sim|mesa:ADDRESS|mesa-emulator`): the simulated
 //!   arm, a Mesa 7I97T card, or its emulator with the simulated arm behind it, as one type;
@@ -43,6 +46,7 @@
 pub mod arm;
 pub mod experiment;
 pub mod force;
+pub mod learn;
 pub mod plots;
 pub mod rig;
 pub mod setup;

@@ -18,8 +18,10 @@ use plotters::prelude::*;
 use puma_traj::knots::Interpolation;
 
 mod history;
+mod learn;
 mod vision;
 pub use history::{five_numbers, write_history_figure, PerformanceGroup};
+pub use learn::{write_learn_figures, LearnSeries};
 pub use vision::write_visual_servo_figures;
 
 /// One controller's run of the experiment, sampled every servo tick; time from the start of
@@ -989,12 +991,14 @@ fn draw_legend<DB: DrawingBackend>(
     top: i32,
     bitmap: bool,
 ) -> DrawResult<DB> {
-    if panel.lines.is_empty() {
+    // A line without a label has no row (the many thin ones of a crowded panel).
+    let labelled: Vec<&Line> = panel.lines.iter().filter(|l| !l.label.is_empty()).collect();
+    if labelled.is_empty() {
         return Ok(());
     }
     let (w, _) = area.dim_in_pixel();
     let row_h = LEGEND_FONT as i32 + 12;
-    let h = row_h * panel.lines.len() as i32 + 12;
+    let h = row_h * labelled.len() as i32 + 12;
     let (x0, y0) = (6, top);
     area.draw(&Rectangle::new(
         [(x0, y0), (w as i32 - 8, y0 + h)],
@@ -1004,7 +1008,7 @@ fn draw_legend<DB: DrawingBackend>(
         plotters::style::text_anchor::HPos::Left,
         plotters::style::text_anchor::VPos::Center,
     ));
-    for (k, line) in panel.lines.iter().enumerate() {
+    for (k, line) in labelled.iter().enumerate() {
         let cy = y0 + 6 + row_h * k as i32 + row_h / 2;
         let sx = x0 + 10;
         draw_dashed(

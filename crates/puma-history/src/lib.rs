@@ -19,10 +19,14 @@
 
 #![deny(missing_docs)]
 
+mod journal;
 mod record;
 mod schema;
 mod store;
 
+pub use journal::{
+    coordination, HistoryJournal, HistoryQueries, QUERY_LIMIT_DEFAULT, QUERY_LIMIT_MAX,
+};
 pub use record::{Filter, TaskRecord};
 pub use schema::SCHEMA_VERSION;
 pub use store::{History, HistoryError};

@@ -1,5 +1,5 @@
 //! The schema and its migrations: version `n` of the schema is the first `n` migrations applied
-//! in order to an empty database; each runs in the transaction that also sets `user_version`.
+//! in order to an empty database; they run in the one transaction that reads and sets `user_version`.
 
 /// The schema version this crate writes.
 pub const SCHEMA_VERSION: u32 = MIGRATIONS.len() as u32;

@@ -61,16 +61,22 @@ impl History {
             source,
         };
         let mut conn = Connection::open(path).map_err(wrap)?;
+        // Several processes or connections at once (the task node's journal, its coordinator,
+        // `puma history`): wait for the other's lock rather than fail.
+        conn.busy_timeout(std::time::Duration::from_secs(10))
+            .map_err(wrap)?;
         // WAL: readers (`puma history`) do not block the task node's writes. FULL: a commit
         // is on disk when it returns, so a task recorded before a crash is in the file after.
         conn.pragma_update(None, "journal_mode", "WAL")
             .map_err(wrap)?;
         conn.pragma_update(None, "synchronous", "FULL")
             .map_err(wrap)?;
-        // A reader and the task node at once: wait for the other's lock rather than fail.
-        conn.busy_timeout(std::time::Duration::from_secs(10))
+        // The version is read and the migrations run under one write lock: two connections
+        // opening a new file at once must not both create its tables.
+        let tx = conn
+            .transaction_with_behavior(rusqlite::TransactionBehavior::Immediate)
             .map_err(wrap)?;
-        let found: u32 = conn
+        let found: u32 = tx
             .pragma_query_value(None, "user_version", |r| r.get(0))
             .map_err(wrap)?;
         if found > SCHEMA_VERSION {
@@ -81,12 +87,11 @@ impl History {
             });
         }
         for (i, migration) in MIGRATIONS.iter().enumerate().skip(found as usize) {
-            let tx = conn.transaction().map_err(wrap)?;
             tx.execute_batch(migration).map_err(wrap)?;
             tx.pragma_update(None, "user_version", i as u32 + 1)
                 .map_err(wrap)?;
-            tx.commit().map_err(wrap)?;
         }
+        tx.commit().map_err(wrap)?;
         Ok(Self {
             conn,
             path: path.to_path_buf(),

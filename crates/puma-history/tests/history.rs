@@ -315,3 +315,29 @@ fn the_coordinators_automata_are_kept_across_a_restart() {
     assert_eq!(resumed.entropy_bits, after.entropy_bits);
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn connections_opening_a_new_file_at_once_create_its_schema_once() {
+    // The task node's journal, its coordinator and a reader open the file together; each
+    // reads the version and migrates under one write lock, so none finds the tables half made.
+    for round in 0..5 {
+        let dir = scratch(&format!("concurrent-open-{round}"));
+        let path = dir.join("history.sqlite");
+        let opened: Vec<Result<u32, String>> = std::thread::scope(|scope| {
+            let handles: Vec<_> = (0..8)
+                .map(|_| {
+                    scope.spawn(|| {
+                        History::open(&path)
+                            .and_then(|h| h.schema_version())
+                            .map_err(|e| e.to_string())
+                    })
+                })
+                .collect();
+            handles.into_iter().map(|h| h.join().unwrap()).collect()
+        });
+        for result in opened {
+            assert_eq!(result, Ok(SCHEMA_VERSION), "round {round}");
+        }
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}

@@ -23,7 +23,6 @@
 
 mod cameras;
 mod control;
-mod coordinated;
 mod keys;
 mod remote;
 mod session;
@@ -34,8 +33,9 @@ pub use control::{
     ControlNode, TeleopCommand, MAX_TELEOP_ANGULAR_RAD_S, MAX_TELEOP_JOINT_RAD_S,
     MAX_TELEOP_LINEAR_M_S,
 };
-pub use coordinated::{ChoiceNotes, Coordination};
 pub use keys::Keys;
+/// Moves that state requirements (the coordination level), run by the task node.
+pub use puma_tasks::coordinated::{ChoiceNotes, Coordination};
 /// The camera nodes' messages (defined beside the camera model, read here and by the tasks).
 pub use puma_vision::messages::{
     CameraPose, DetectionsMessage, ImageMessage, TagSeen, CAMERA_API_VERSION,

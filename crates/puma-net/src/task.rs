@@ -12,8 +12,8 @@ use puma_tasks::{HistoryReader, TaskError, TaskExecutor};
 use zenoh::sample::SampleKind;
 use zenoh::Wait;
 
-use crate::coordinated::Coordination;
 use crate::keys::Keys;
+use puma_tasks::coordinated::Coordination;
 
 fn reply(query: &zenoh::query::Query, text: String) {
     let key = query.key_expr().clone();

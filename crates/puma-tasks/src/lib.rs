@@ -20,6 +20,9 @@
 //! * [`identification`]: a wrist sensor's carried load and bias from readings at rest;
 //! * [`sequence`]: a lab's own composite task, made of the primitives and returning one
 //!   evaluation of the whole;
+//! * [`coordinated`]: a move that states requirements instead of an algorithm, its controller
+//!   and speed chosen by the coordination level's learning automaton (`puma-coordinator`),
+//!   which learns from the move's evaluation;
 //! * [`link`]: the [`link::ArmLink`] to the control node, in this process ([`link::LocalArm`])
 //!   or across the network (the `puma-net` crate);
 //! * [`wire`]: the versioned JSON messages between nodes.
@@ -31,6 +34,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod camera_feed;
+pub mod coordinated;
 pub mod error;
 pub mod evaluation;
 pub mod executor;
@@ -44,6 +48,7 @@ pub mod vision_report;
 pub mod wire;
 
 pub use camera_feed::{CameraFeed, LatestDetections, TaskCamera, VisionSetup};
+pub use coordinated::{outcome_of, ChoiceNotes, CoordinatedMove, Coordination};
 pub use error::TaskError;
 pub use evaluation::Evaluation;
 pub use executor::{TaskExecutor, TaskOutcome};

@@ -10,5 +10,6 @@ mod common;
 mod experiment;
 mod export;
 mod fault_campaign_cli;
+mod learn;
 mod parameter_sets;
 mod ros2_log;

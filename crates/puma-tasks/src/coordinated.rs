@@ -1,6 +1,6 @@
 //! Moves that state requirements instead of an algorithm (`"require": {...}` on a `move`): the
 //! coordinator (`puma-coordinator`) chooses the controller and the speed from what the same
-//! requirements taught before, the task node runs the choice as two primitive tasks
+//! requirements taught before, the executor runs the choice as two primitive tasks
 //! (`controller`, then `move` at the chosen speed fraction), and the move's evaluation teaches
 //! the coordinator in turn. The reply is the move's outcome with a `coordinator` block: what was
 //! chosen, every alternative's probability and the trials it rests on, the entropy, and what the
@@ -8,11 +8,54 @@
 
 use std::sync::Mutex;
 
-use puma_coordinator::{AutomatonStore, Coordinator, Outcome, Requirements};
-use puma_tasks::requests::parse_task;
-use puma_tasks::wire::API_VERSION;
-use puma_tasks::{TaskError, TaskExecutor};
+use puma_coordinator::{AutomatonStore, Choice, Coordinator, Lesson, Outcome, Requirements};
 use serde_json::{json, Value};
+
+use crate::requests::parse_task;
+use crate::wire::API_VERSION;
+use crate::{TaskError, TaskExecutor, TaskOutcome};
+
+/// A coordinated move as it ran: what was chosen and why, the task that ended it (the move, or
+/// the controller switch that failed before it), and what the move taught.
+#[derive(Debug, Clone)]
+pub struct CoordinatedMove {
+    /// The choice: every alternative's probability and trials at the decision, the entropy.
+    pub choice: Choice,
+    /// The move's outcome, or the controller switch's when that failed.
+    pub outcome: TaskOutcome,
+    /// What the move's evaluation taught (`None` when the switch failed and nothing moved).
+    pub lesson: Option<Lesson>,
+}
+
+impl CoordinatedMove {
+    /// The reply as the task API gives it: the task's outcome with the `coordinator` block.
+    pub fn reply(&self) -> Value {
+        let mut reply = serde_json::to_value(&self.outcome).unwrap_or_else(
+            |e| json!({"version": API_VERSION, "ok": false, "error": e.to_string()}),
+        );
+        reply["coordinator"] = self.block();
+        reply
+    }
+
+    /// The `coordinator` block: `{"choice": ..., "lesson": ...}`.
+    pub fn block(&self) -> Value {
+        json!({ "choice": self.choice, "lesson": self.lesson })
+    }
+}
+
+/// What a move's outcome tells the coordinator: whether it completed, its final errors, its
+/// duration and energy (infinite where the move has no evaluation: it meets no requirement).
+pub fn outcome_of(moved: &TaskOutcome) -> Outcome {
+    let evaluation = moved.evaluation.as_ref();
+    Outcome {
+        completed: moved.ok,
+        final_position_error_m: evaluation.map_or(f64::INFINITY, |e| e.final_position_error_m),
+        final_orientation_error_rad: evaluation
+            .map_or(f64::INFINITY, |e| e.final_orientation_error_rad),
+        duration_s: evaluation.map_or(f64::INFINITY, |e| e.duration_s),
+        energy_j: evaluation.map_or(f64::INFINITY, |e| e.energy_j),
+    }
+}
 
 /// Where a coordinated move's choice is noted beside its task in the history.
 pub trait ChoiceNotes: Send {
@@ -62,8 +105,8 @@ impl Coordination {
     /// Runs the coordinated move `body` (its JSON object, `require` in it) on `executor`;
     /// returns the reply's text.
     pub fn run(&self, executor: &TaskExecutor, body: &Value) -> String {
-        match self.run_inner(executor, body) {
-            Ok(reply) => reply.to_string(),
+        match self.run_move(executor, body) {
+            Ok(run) => run.reply().to_string(),
             Err(e) => json!({
                 "version": API_VERSION, "task_id": null, "task": "move", "ok": false,
                 "error": e, "evaluation": null,
@@ -72,7 +115,15 @@ impl Coordination {
         }
     }
 
-    fn run_inner(&self, executor: &TaskExecutor, body: &Value) -> Result<Value, TaskError> {
+    /// Runs the coordinated move `body` (its JSON object, `require` in it) on `executor`: the
+    /// request checked, the alternative drawn, the controller switched, the move run at the
+    /// chosen speed, the automaton taught and the choice noted. An `Err` is a request refused
+    /// before anything was chosen.
+    pub fn run_move(
+        &self,
+        executor: &TaskExecutor,
+        body: &Value,
+    ) -> Result<CoordinatedMove, TaskError> {
         let mut move_body = body.clone();
         let object = move_body
             .as_object_mut()
@@ -111,44 +162,40 @@ impl Coordination {
         let switch = json!({"version": API_VERSION, "name": choice.chosen.controller});
         let switched = executor.run(parse_task("controller", switch.to_string().as_bytes())?);
         if !switched.ok {
-            let mut reply =
-                serde_json::to_value(&switched).map_err(|e| TaskError::link(e.to_string()))?;
-            reply["coordinator"] = json!({ "choice": choice, "lesson": null });
-            return Ok(reply);
+            return Ok(CoordinatedMove {
+                choice,
+                outcome: switched,
+                lesson: None,
+            });
         }
         move_body["speed_fraction"] = json!(choice.chosen.speed_fraction);
         let moved = executor.run(parse_task("move", move_body.to_string().as_bytes())?);
-        let evaluation = moved.evaluation.as_ref();
-        let outcome = Outcome {
-            completed: moved.ok,
-            final_position_error_m: evaluation.map_or(f64::INFINITY, |e| e.final_position_error_m),
-            final_orientation_error_rad: evaluation
-                .map_or(f64::INFINITY, |e| e.final_orientation_error_rad),
-            duration_s: evaluation.map_or(f64::INFINITY, |e| e.duration_s),
-            energy_j: evaluation.map_or(f64::INFINITY, |e| e.energy_j),
-        };
+        let outcome = outcome_of(&moved);
         let lesson = self
             .coordinator
             .lock()
             .unwrap_or_else(|e| e.into_inner())
             .learn(&requirements, &choice, &outcome)
             .map_err(|e| TaskError::link(e.to_string()))?;
-        let block = json!({ "choice": choice, "lesson": lesson });
+        let run = CoordinatedMove {
+            choice,
+            outcome: moved,
+            lesson: Some(lesson),
+        };
+        let block = run.block();
         if let Some(notes) = self
             .notes
             .lock()
             .unwrap_or_else(|e| e.into_inner())
             .as_mut()
         {
-            if let Err(e) = notes.note(moved.task_id, &block) {
+            if let Err(e) = notes.note(run.outcome.task_id, &block) {
                 eprintln!(
                     "puma tasks: the coordinator's choice for task {} not noted: {e}",
-                    moved.task_id
+                    run.outcome.task_id
                 );
             }
         }
-        let mut reply = serde_json::to_value(&moved).map_err(|e| TaskError::link(e.to_string()))?;
-        reply["coordinator"] = block;
-        Ok(reply)
+        Ok(run)
     }
 }
