@@ -201,6 +201,26 @@ class PumaClient:
         return self.request("move", dict(position_m=list(position_m), oat_deg=list(oat_deg),
                                          frame=frame, **extra))
 
+    def move_required(self, require, joint_rad=None, position_m=None, oat_deg=None, frame="base",
+                      **extra):
+        """A move that states requirements instead of an algorithm, e.g. require=
+        {"final_position_error_m": 0.001, "duration_s": 8}: the task node's coordinator chooses
+        the controller and the speed. Give joint_rad, or position_m with oat_deg. The outcome's
+        "coordinator" says what was chosen and why, and what the move taught."""
+        body = dict(require=dict(require), **extra)
+        if joint_rad is not None:
+            body["joint_rad"] = list(joint_rad)
+        else:
+            body.update(position_m=list(position_m), oat_deg=list(oat_deg), frame=frame)
+        return self.request("move", body)
+
+    def history(self, timeout_s=30.0, **query):
+        """The tasks in the task node's history that match `query` (task, controller,
+        since_unix_s, until_unix_s, ok, limit: the newest 100 unless limit says otherwise, at
+        most 1000), oldest first, each as `puma history --json` prints it."""
+        raw = json.dumps({"version": API_VERSION, **query})
+        return self.request("history", raw=raw, timeout_s=timeout_s)["tasks"]
+
     def plan(self, knots):
         return self.request("plan", {"knots": knots})["plan"]
 

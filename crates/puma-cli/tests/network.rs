@@ -1080,6 +1080,34 @@ fn moves_that_state_requirements_are_chosen_by_the_coordinator_and_taught_by_the
     }
     let switches = task(&s, "history", json!({"task": "controller"}), 30);
     assert_eq!(switches["tasks"].as_array().unwrap().len(), 3, "{switches}");
+    // The same from the Python client: a fourth coordinated move (its outcome even if the
+    // choice faulted), then the history's moves.
+    python_has_zenoh();
+    let script = format!(
+        "import json, sys; sys.path.insert(0, 'clients/python')\n\
+         from puma_client import PumaClient, PumaError\n\
+         c = PumaClient({endpoint:?})\n\
+         try:\n\
+         \x20   r = c.move_required({require}, joint_rad={goal:?})\n\
+         except PumaError as e:\n\
+         \x20   r = e.reply\n\
+         print(json.dumps({{'reply': r, 'moves': c.history(task='move', limit=10)}}))\n\
+         c.close()\n",
+        require = require,
+        goal = goals[0],
+    );
+    let out = python(
+        &["-c", &script],
+        Duration::from_secs(180),
+        "the Python client's coordinated move and history",
+    );
+    assert!(out.status.success(), "{}\n{}", out.stdout, out.stderr);
+    let v: Value = serde_json::from_str(out.stdout.trim()).unwrap();
+    assert_eq!(v["reply"]["coordinator"]["choice"]["trials_before"], 3, "{v}");
+    let rows = v["moves"].as_array().unwrap();
+    assert_eq!(rows.len(), 4, "{v}");
+    assert_eq!(rows[3]["task_id"], v["reply"]["task_id"]);
+    assert_eq!(rows[3]["choice"], v["reply"]["coordinator"]);
     let _ = std::fs::remove_file(&history);
 }
 
