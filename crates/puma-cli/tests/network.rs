@@ -1103,11 +1103,130 @@ fn moves_that_state_requirements_are_chosen_by_the_coordinator_and_taught_by_the
     );
     assert!(out.status.success(), "{}\n{}", out.stdout, out.stderr);
     let v: Value = serde_json::from_str(out.stdout.trim()).unwrap();
-    assert_eq!(v["reply"]["coordinator"]["choice"]["trials_before"], 3, "{v}");
+    assert_eq!(
+        v["reply"]["coordinator"]["choice"]["trials_before"], 3,
+        "{v}"
+    );
     let rows = v["moves"].as_array().unwrap();
     assert_eq!(rows.len(), 4, "{v}");
     assert_eq!(rows[3]["task_id"], v["reply"]["task_id"]);
     assert_eq!(rows[3]["choice"], v["reply"]["coordinator"]);
+    let _ = std::fs::remove_file(&history);
+}
+
+/// A coordinated move is the client's as its other tasks are: a client killed in the middle of
+/// one has its move cancelled (the arm stops short of the goal), and the cancelled move teaches
+/// the coordinator nothing; the history keeps it with its choice and no lesson.
+#[test]
+fn a_coordinated_move_of_a_client_that_goes_away_stops_and_teaches_nothing() {
+    let _h = harness();
+    python_has_zenoh();
+    let history = std::env::temp_dir().join(format!(
+        "puma-coordinated-kill-{}.sqlite",
+        std::process::id()
+    ));
+    let _ = std::fs::remove_file(&history);
+    // An automaton that has tried every alternative and is all but certain of ct-full at half
+    // speed (which makes this move without a fault): the choice is known, whatever the draw.
+    let require = json!({"final_position_error_m": 0.01, "duration_s": 30.0});
+    let requirements: puma_coordinator::Requirements =
+        serde_json::from_value(require.clone()).unwrap();
+    let set = puma_coordinator::AlternativeSet::standard();
+    let sure = set.index_of("ct-full@0.5").unwrap();
+    let mut automaton =
+        puma_coordinator::LearningAutomaton::uniform(set.len(), puma_coordinator::DEFAULT_STEP)
+            .unwrap();
+    for i in 0..set.len() {
+        automaton.reinforce(i, i == sure, 2.0).unwrap();
+    }
+    for _ in 0..300 {
+        automaton.reinforce(sure, true, 2.0).unwrap();
+    }
+    let trials: u64 = automaton.trials().iter().sum();
+    puma_history::History::open(&history)
+        .unwrap()
+        .store_automaton(&requirements.key(), &automaton, 0.0)
+        .unwrap();
+    let (endpoint, _serve) = serve(
+        "puma serve (coordinated, client killed)",
+        &["--history", history.to_str().unwrap()],
+    );
+    let s = session(std::slice::from_ref(&endpoint), None);
+    let watch = StateWatch::new(&s, "puma560");
+    assert_eq!(task_when_up(&s, "calibrate", json!({}), 120)["ok"], true);
+    // Joint 1 from one side to the other: seconds at any speed.
+    let (from, to) = (
+        [-2.3, -0.3, 0.3, 0.0, 0.3, 0.0],
+        [2.3, -0.3, 0.3, 0.0, 0.3, 0.0],
+    );
+    assert_eq!(
+        task(&s, "controller", json!({"name": "ct-full"}), 30)["ok"],
+        true
+    );
+    let placed = task(
+        &s,
+        "move",
+        json!({"joint_rad": from, "speed_fraction": 0.5}),
+        120,
+    );
+    assert_eq!(placed["ok"], true, "{placed}");
+    let script = format!(
+        "import sys; sys.path.insert(0, 'clients/python')\n\
+         from puma_client import PumaClient\n\
+         c = PumaClient({endpoint:?})\n\
+         c.move_required({require}, joint_rad={to:?})\n"
+    );
+    let client = Limited::spawn(
+        Command::new("python3")
+            .args(["-c", &script])
+            .current_dir(repo()),
+        "the Python client",
+    );
+    watch.wait_for("moving", Duration::from_secs(30), |v| {
+        v["state"] == "moving"
+    });
+    client.kill();
+    let stopped = watch.wait_for("the stop", Duration::from_secs(10), |v| {
+        v["state"] == "holding" && v["motion"]["active"] == false
+    });
+    assert_eq!(stopped["motion"]["stop_cause"], "requested", "{stopped}");
+    let q1 = stopped["q_des_rad"][0].as_f64().unwrap();
+    assert!(
+        q1 < to[0] - 0.1,
+        "joint 1 reached {q1} rad: the move was not cut short"
+    );
+    // Nothing learned: the next coordinated move's automaton has had the trials it had.
+    let next = task(
+        &s,
+        "move",
+        json!({"joint_rad": from, "require": require}),
+        120,
+    );
+    assert_eq!(
+        next["coordinator"]["choice"]["trials_before"], trials,
+        "{next}"
+    );
+    assert_eq!(
+        next["coordinator"]["choice"]["chosen"]["controller"], "ct-full",
+        "{next}"
+    );
+    // The history keeps the cancelled move with what was chosen and no lesson.
+    let rows = task(&s, "history", json!({"task": "move"}), 30);
+    let chosen: Vec<&Value> = rows["tasks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|r| !r["choice"].is_null())
+        .collect();
+    assert_eq!(chosen.len(), 2, "{rows}");
+    assert_eq!(chosen[0]["ok"], false, "{}", chosen[0]);
+    assert_eq!(
+        chosen[0]["outcome"]["error"]["code"], "cancelled",
+        "{}",
+        chosen[0]
+    );
+    assert!(chosen[0]["choice"]["lesson"].is_null(), "{}", chosen[0]);
+    assert!(chosen[1]["choice"]["lesson"].is_object(), "{}", chosen[1]);
     let _ = std::fs::remove_file(&history);
 }
 

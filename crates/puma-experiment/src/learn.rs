@@ -539,7 +539,7 @@ fn coordinated_trial(
     let mut body = target;
     body["require"] = serde_json::to_value(requirement())?;
     let run = coordination
-        .run_move(&session.executor, &body)
+        .run_move(&session.executor, &body, None)
         .map_err(|e| anyhow::anyhow!("task {index}: the coordinated move was refused: {e}"))?;
     let mut trial = Trial::of(
         index,

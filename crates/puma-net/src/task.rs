@@ -1,6 +1,6 @@
 //! The task node and the planning node.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::sync::{Arc, Mutex};
 
 use puma_model::{JointVector, Model};
@@ -13,7 +13,7 @@ use zenoh::sample::SampleKind;
 use zenoh::Wait;
 
 use crate::keys::Keys;
-use puma_tasks::coordinated::Coordination;
+use puma_tasks::coordinated::{Coordination, TaskWatch};
 
 fn reply(query: &zenoh::query::Query, text: String) {
     let key = query.key_expr().clone();
@@ -140,11 +140,14 @@ impl TaskNode {
                 .wait()
                 .map_err(|e| anyhow::anyhow!("declaring {}: {e}", keys.events()))?,
         );
-        // Tasks of clients that asked to be watched, by client id.
+        // Tasks of clients that asked to be watched, by client id, and the clients whose
+        // liveliness token went away.
         let by_client: Arc<Mutex<HashMap<String, Vec<u64>>>> = Arc::default();
+        let departed: Arc<Mutex<HashSet<String>>> = Arc::default();
         let queryable = {
             let executor = executor.clone();
             let by_client = by_client.clone();
+            let departed = departed.clone();
             session
                 .declare_queryable(keys.task("*"))
                 .callback(move |query| {
@@ -163,12 +166,20 @@ impl TaskNode {
                                 );
                                 return reply(&query, failure("move", e));
                             };
-                            // Two primitive tasks one after the other: on a thread of its own.
+                            // Two primitive tasks one after the other: on a thread of its own,
+                            // cancelled as the client's own tasks are when it goes away.
+                            let watch = body["client_id"].as_str().map(|client| ClientWatch {
+                                client: client.to_string(),
+                                by_client: by_client.clone(),
+                                departed: departed.clone(),
+                                executor: executor.clone(),
+                            });
                             let executor = executor.clone();
                             let spawned = std::thread::Builder::new()
                                 .name("puma-coordinated".into())
                                 .spawn(move || {
-                                    reply(&query, coordination.run(&executor, &body));
+                                    let watch = watch.as_ref().map(|w| w as &dyn TaskWatch);
+                                    reply(&query, coordination.run(&executor, &body, watch));
                                 });
                             if let Err(e) = spawned {
                                 eprintln!("task node: a coordinated move could not start: {e}");
@@ -192,32 +203,26 @@ impl TaskNode {
                 .liveliness()
                 .declare_subscriber(keys.client("*"))
                 .callback(move |sample| {
-                    if sample.kind() != SampleKind::Delete {
-                        return;
-                    }
                     let id = sample
                         .key_expr()
                         .as_str()
                         .rsplit('/')
                         .next()
                         .unwrap_or_default();
+                    {
+                        let mut gone = departed.lock().unwrap_or_else(|e| e.into_inner());
+                        if sample.kind() != SampleKind::Delete {
+                            gone.remove(id);
+                            return;
+                        }
+                        gone.insert(id.to_string());
+                    }
                     let tasks = by_client
                         .lock()
                         .unwrap_or_else(|e| e.into_inner())
                         .remove(id);
                     for task_id in tasks.unwrap_or_default() {
-                        executor.submit(
-                            TaskRequest {
-                                task: Task::Cancel {
-                                    task_id: Some(task_id),
-                                },
-                                mode: Default::default(),
-                                wait: true,
-                                client_id: None,
-                                body: serde_json::Value::Null,
-                            },
-                            Box::new(|_| {}),
-                        );
+                        cancel(&executor, task_id);
                     }
                 })
                 .wait()
@@ -233,6 +238,60 @@ impl TaskNode {
     /// The executor (for in-process use).
     pub fn executor(&self) -> &Arc<TaskExecutor> {
         &self.executor
+    }
+}
+
+/// Cancels the task `task_id` (nothing if it is over).
+fn cancel(executor: &TaskExecutor, task_id: u64) {
+    executor.submit(
+        TaskRequest {
+            task: Task::Cancel {
+                task_id: Some(task_id),
+            },
+            mode: Default::default(),
+            wait: true,
+            client_id: None,
+            body: serde_json::Value::Null,
+        },
+        Box::new(|_| {}),
+    );
+}
+
+/// A client's coordinated move, watched as its other tasks are: each task registered under the
+/// client while it runs, cancelled when the client goes away (at once if it went before the
+/// registration), and no move started for a client that has gone.
+struct ClientWatch {
+    client: String,
+    by_client: Arc<Mutex<HashMap<String, Vec<u64>>>>,
+    departed: Arc<Mutex<HashSet<String>>>,
+    executor: Arc<TaskExecutor>,
+}
+
+impl TaskWatch for ClientWatch {
+    fn submitted(&self, task_id: u64) {
+        self.by_client
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .entry(self.client.clone())
+            .or_default()
+            .push(task_id);
+        if self.abandoned() {
+            cancel(&self.executor, task_id);
+        }
+    }
+
+    fn finished(&self, task_id: u64) {
+        let mut map = self.by_client.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(v) = map.get_mut(&self.client) {
+            v.retain(|t| *t != task_id);
+        }
+    }
+
+    fn abandoned(&self) -> bool {
+        self.departed
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .contains(&self.client)
     }
 }
 

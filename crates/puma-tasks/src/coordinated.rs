@@ -6,12 +6,12 @@
 //! chosen, every alternative's probability and the trials it rests on, the entropy, and what the
 //! run taught.
 
-use std::sync::Mutex;
+use std::sync::{mpsc, Mutex};
 
 use puma_coordinator::{AutomatonStore, Choice, Coordinator, Lesson, Outcome, Requirements};
 use serde_json::{json, Value};
 
-use crate::requests::parse_task;
+use crate::requests::{parse_task, TaskRequest};
 use crate::wire::API_VERSION;
 use crate::{TaskError, TaskExecutor, TaskOutcome};
 
@@ -55,6 +55,44 @@ pub fn outcome_of(moved: &TaskOutcome) -> Outcome {
         duration_s: evaluation.map_or(f64::INFINITY, |e| e.duration_s),
         energy_j: evaluation.map_or(f64::INFINITY, |e| e.energy_j),
     }
+}
+
+/// Whoever waits on a coordinated move: told of each of its primitive tasks when it is
+/// submitted and when it is over, so that it can cancel them (a task node cancels a client's
+/// tasks when the client goes away), and asked before the move starts whether it still wants it.
+pub trait TaskWatch: Sync {
+    /// The task `task_id` of the move has been submitted.
+    fn submitted(&self, task_id: u64);
+    /// The task `task_id` is over.
+    fn finished(&self, task_id: u64);
+    /// Whoever asked has gone: nothing more is started.
+    fn abandoned(&self) -> bool;
+}
+
+/// Runs `request` on `executor` and waits for it, telling `watch`.
+fn run_watched(
+    executor: &TaskExecutor,
+    request: TaskRequest,
+    watch: Option<&dyn TaskWatch>,
+) -> TaskOutcome {
+    let (tx, rx) = mpsc::channel();
+    let name = request.task.name();
+    let id = executor.submit(
+        request,
+        Box::new(move |o| {
+            let _ = tx.send(o);
+        }),
+    );
+    if let Some(w) = watch {
+        w.submitted(id);
+    }
+    let outcome = rx.recv().unwrap_or_else(|_| {
+        TaskOutcome::failed(id, name, TaskError::link("the task executor has stopped"))
+    });
+    if let Some(w) = watch {
+        w.finished(id);
+    }
+    outcome
 }
 
 /// Where a coordinated move's choice is noted beside its task in the history.
@@ -104,8 +142,13 @@ impl Coordination {
 
     /// Runs the coordinated move `body` (its JSON object, `require` in it) on `executor`;
     /// returns the reply's text.
-    pub fn run(&self, executor: &TaskExecutor, body: &Value) -> String {
-        match self.run_move(executor, body) {
+    pub fn run(
+        &self,
+        executor: &TaskExecutor,
+        body: &Value,
+        watch: Option<&dyn TaskWatch>,
+    ) -> String {
+        match self.run_move(executor, body, watch) {
             Ok(run) => run.reply().to_string(),
             Err(e) => json!({
                 "version": API_VERSION, "task_id": null, "task": "move", "ok": false,
@@ -117,12 +160,15 @@ impl Coordination {
 
     /// Runs the coordinated move `body` (its JSON object, `require` in it) on `executor`: the
     /// request checked, the alternative drawn, the controller switched, the move run at the
-    /// chosen speed, the automaton taught and the choice noted. An `Err` is a request refused
-    /// before anything was chosen.
+    /// chosen speed, the automaton taught and the choice noted. `watch` is told of each task
+    /// and may abandon the move before it starts; a move that was cancelled teaches nothing
+    /// (its outcome says nothing of the alternative) and its lesson is `None`. An `Err` is a
+    /// request refused before anything was chosen.
     pub fn run_move(
         &self,
         executor: &TaskExecutor,
         body: &Value,
+        watch: Option<&dyn TaskWatch>,
     ) -> Result<CoordinatedMove, TaskError> {
         let mut move_body = body.clone();
         let object = move_body
@@ -160,7 +206,11 @@ impl Coordination {
             .choose(&requirements, u)
             .map_err(|e| TaskError::rejected(e.to_string()))?;
         let switch = json!({"version": API_VERSION, "name": choice.chosen.controller});
-        let switched = executor.run(parse_task("controller", switch.to_string().as_bytes())?);
+        let switched = run_watched(
+            executor,
+            parse_task("controller", switch.to_string().as_bytes())?,
+            watch,
+        );
         if !switched.ok {
             return Ok(CoordinatedMove {
                 choice,
@@ -169,18 +219,40 @@ impl Coordination {
             });
         }
         move_body["speed_fraction"] = json!(choice.chosen.speed_fraction);
-        let moved = executor.run(parse_task("move", move_body.to_string().as_bytes())?);
-        let outcome = outcome_of(&moved);
-        let lesson = self
-            .coordinator
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .learn(&requirements, &choice, &outcome)
-            .map_err(|e| TaskError::link(e.to_string()))?;
+        if watch.is_some_and(|w| w.abandoned()) {
+            return Ok(CoordinatedMove {
+                choice,
+                outcome: TaskOutcome::failed(
+                    0,
+                    "move",
+                    TaskError::cancelled("whoever asked for the move has gone"),
+                ),
+                lesson: None,
+            });
+        }
+        let moved = run_watched(
+            executor,
+            parse_task("move", move_body.to_string().as_bytes())?,
+            watch,
+        );
+        // A cancelled move says nothing of how the alternative does.
+        let cancelled = moved.error.as_ref().is_some_and(|e| e.code == "cancelled");
+        let lesson = if cancelled {
+            None
+        } else {
+            let outcome = outcome_of(&moved);
+            Some(
+                self.coordinator
+                    .lock()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .learn(&requirements, &choice, &outcome)
+                    .map_err(|e| TaskError::link(e.to_string()))?,
+            )
+        };
         let run = CoordinatedMove {
             choice,
             outcome: moved,
-            lesson: Some(lesson),
+            lesson,
         };
         let block = run.block();
         if let Some(notes) = self

@@ -48,7 +48,7 @@ pub mod vision_report;
 pub mod wire;
 
 pub use camera_feed::{CameraFeed, LatestDetections, TaskCamera, VisionSetup};
-pub use coordinated::{outcome_of, ChoiceNotes, CoordinatedMove, Coordination};
+pub use coordinated::{outcome_of, ChoiceNotes, CoordinatedMove, Coordination, TaskWatch};
 pub use error::TaskError;
 pub use evaluation::Evaluation;
 pub use executor::{TaskExecutor, TaskOutcome};

@@ -83,7 +83,7 @@ pub fn write_learn_figures(
                 lines: lines_of(&|r| &r.success_rate),
             },
             Panel {
-                caption: "cost of the tasks that met them (duration + energy / 50 J)".into(),
+                caption: "cost of each task (duration + energy / 50 J)".into(),
                 y_desc: "cost (s)".into(),
                 log_y: false,
                 y_fixed: None,

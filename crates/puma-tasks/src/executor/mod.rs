@@ -96,7 +96,7 @@ impl TaskOutcome {
         }
     }
 
-    fn failed(task_id: u64, task: &str, error: TaskError) -> Self {
+    pub(crate) fn failed(task_id: u64, task: &str, error: TaskError) -> Self {
         Self {
             ok: false,
             error: Some(error),
