@@ -68,6 +68,30 @@ struct Cli {
     command: Command,
 }
 
+/// A scenario's result: its metrics as one JSON object with `--json`, else its table and
+/// where its files went.
+fn report(
+    json: bool,
+    metrics: &impl serde::Serialize,
+    markdown: &str,
+    files: &[PathBuf],
+    out: &std::path::Path,
+    started: std::time::Instant,
+) -> anyhow::Result<()> {
+    if json {
+        println!("{}", serde_json::to_string(metrics)?);
+    } else {
+        print!("{markdown}");
+        println!(
+            "\n{} files in {} ({:.1} s)",
+            files.len(),
+            out.display(),
+            started.elapsed().as_secs_f64()
+        );
+    }
+    Ok(())
+}
+
 /// The scenarios of `puma experiment`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 enum Scenario {
@@ -477,17 +501,14 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 let run = puma_experiment::visual::run(&options)?;
                 let files =
                     puma_experiment::visual::write_files(&options.out, &run, options.figures)?;
-                if json {
-                    println!("{}", serde_json::to_string(&run.metrics)?);
-                } else {
-                    print!("{}", puma_experiment::visual::markdown(&run.metrics));
-                    println!(
-                        "\n{} files in {} ({:.1} s)",
-                        files.len(),
-                        options.out.display(),
-                        started.elapsed().as_secs_f64()
-                    );
-                }
+                report(
+                    json,
+                    &run.metrics,
+                    &puma_experiment::visual::markdown(&run.metrics),
+                    &files,
+                    &options.out,
+                    started,
+                )?;
                 let m = &run.metrics;
                 if !(m.ibvs.converged && m.pbvs.converged) {
                     eprintln!("puma experiment: a visual-servo run did not converge");
@@ -503,32 +524,26 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     bail!("--trials {trials}: must be between 1 and 10000");
                 }
                 let (metrics, files) = puma_experiment::learn::run(&model, &options, trials)?;
-                if json {
-                    println!("{}", serde_json::to_string(&metrics)?);
-                } else {
-                    print!("{}", puma_experiment::learn::markdown(&metrics));
-                    println!(
-                        "\n{} files in {} ({:.1} s)",
-                        files.len(),
-                        options.out.display(),
-                        started.elapsed().as_secs_f64()
-                    );
-                }
+                report(
+                    json,
+                    &metrics,
+                    &puma_experiment::learn::markdown(&metrics),
+                    &files,
+                    &options.out,
+                    started,
+                )?;
                 return Ok(ExitCode::SUCCESS);
             }
             if scenario == Scenario::Force {
                 let (metrics, files) = puma_experiment::force::run(&model, &options)?;
-                if json {
-                    println!("{}", serde_json::to_string(&metrics)?);
-                } else {
-                    print!("{}", puma_experiment::force::markdown(&metrics));
-                    println!(
-                        "\n{} files in {} ({:.1} s)",
-                        files.len(),
-                        options.out.display(),
-                        started.elapsed().as_secs_f64()
-                    );
-                }
+                report(
+                    json,
+                    &metrics,
+                    &puma_experiment::force::markdown(&metrics),
+                    &files,
+                    &options.out,
+                    started,
+                )?;
                 let failed = metrics.failed();
                 if !failed.is_empty() {
                     eprintln!(
@@ -543,17 +558,14 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             }
             let (metrics, files) =
                 experiment::run::<puma_control::AnyController>(&model, &options)?;
-            if json {
-                println!("{}", serde_json::to_string(&metrics)?);
-            } else {
-                print!("{}", experiment::markdown(&metrics));
-                println!(
-                    "\n{} files in {} ({:.1} s)",
-                    files.len(),
-                    options.out.display(),
-                    started.elapsed().as_secs_f64()
-                );
-            }
+            report(
+                json,
+                &metrics,
+                &experiment::markdown(&metrics),
+                &files,
+                &options.out,
+                started,
+            )?;
             let faulted = metrics.faulted();
             if !faulted.is_empty() {
                 eprintln!(
