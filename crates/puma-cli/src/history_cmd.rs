@@ -241,6 +241,9 @@ pub fn plant_of(
     tool: Option<&str>,
     injected: &[String],
 ) -> Value {
+    // A served simulated arm is the parameter set's own (no inertia scale, no payload: those
+    // are the experiments'); a card's arm is whatever is wired to it.
+    let simulated = matches!(io, puma_experiment::arm::IoSelection::Sim);
     json!({
         "io": format!("{io:?}"),
         "plant_params": plant_params,
@@ -248,5 +251,7 @@ pub fn plant_of(
         "scene": scene,
         "tool": tool,
         "injected": injected,
+        "inertia_scale": simulated.then_some(1.0),
+        "payload_kg": simulated.then_some(0.0),
     })
 }

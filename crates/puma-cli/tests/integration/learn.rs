@@ -148,6 +148,9 @@ fn the_learn_scenario_reports_its_contract_and_keeps_every_task_in_its_history()
             assert!(m.get(key).is_some(), "{key}: {m}");
         }
         assert_eq!(m["plant"]["scenario"], "learn");
+        // The default mismatch of the scenario's plant, described with each task.
+        assert_eq!(m["plant"]["inertia_scale"], 1.1, "{m}");
+        assert_eq!(m["plant"]["payload_kg"], 1.0, "{m}");
         *per_run
             .entry(m["plant"]["run"].as_str().unwrap().to_string())
             .or_default() += 1;
