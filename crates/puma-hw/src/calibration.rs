@@ -663,7 +663,10 @@ impl Calibrator {
         }));
         // The joint's setpoint slows down under the ramp's acceleration from here (the last
         // arm of `advance_searches`): a stop at once would step the torque while the joint
-        // slides.
+        // slides. It slows from where the joint is, not from where the setpoint had got to
+        // (ahead by the servo's lag, which depends on the arm): the arm comes to rest the
+        // ramp's stopping distance past the index, whatever its dynamics.
+        self.ramp[i].q_rad = rel_rad;
         self.phase[i] = JointPhase::Done;
     }
 
