@@ -59,6 +59,12 @@ fn bench_model(c: &mut Criterion) {
             model.forward_dynamics(black_box(q), black_box(qd), black_box(tau))
         })
     });
+    c.bench_function("fdyn_aba", |b| {
+        b.iter(|| {
+            let (q, qd, tau) = &states[next()];
+            model.forward_dynamics_aba(black_box(q), black_box(qd), black_box(tau))
+        })
+    });
 }
 
 criterion_group!(benches, bench_model);

@@ -28,6 +28,7 @@ use nalgebra::{Matrix3, Matrix6, Vector3};
 use thiserror::Error;
 
 use crate::model::Model;
+use crate::placement::{AxisRotation, StepRotation, Twists};
 use crate::{JointVector, N_JOINTS};
 
 /// Failure of forward dynamics.
@@ -38,27 +39,31 @@ pub enum DynamicsError {
     InertiaNotPositiveDefinite,
 }
 
-/// Per-joint relative transforms: joint frame i in joint frame i-1 (world for i = 0).
-struct Steps {
-    rotation: [Matrix3<f64>; N_JOINTS],
+/// The chain at one configuration, as the recursions walk it: joint frame i's rotation in
+/// its parent, `K_i Rz(q_i)` applied as its structure allows ([`AxisRotation`]), and its origin
+/// there. Joint 1's rotation leaves out the base's placement, which enters through gravity
+/// only: expressed in the placement's axes once, it is what joint 1's turn rotates.
+struct Chain<K> {
+    rotation: [StepRotation<K>; N_JOINTS],
     translation: [Vector3<f64>; N_JOINTS],
 }
 
 impl Model {
     #[inline(always)]
-    fn steps(&self, q: &JointVector) -> Steps {
+    fn chain<K: AxisRotation>(&self, twists: &[K; N_JOINTS], q: &JointVector) -> Chain<K> {
         let trig = self.joint_trig(q);
-        let mut rotation = [Matrix3::identity(); N_JOINTS];
-        let mut translation = [Vector3::zeros(); N_JOINTS];
-        for i in 0..N_JOINTS {
-            let step = trig.step(self, i);
-            rotation[i] = *step.rotation.matrix();
-            translation[i] = step.translation.vector;
+        Chain {
+            rotation: std::array::from_fn(|i| {
+                StepRotation::new(twists[i], trig.sin[i], trig.cos[i])
+            }),
+            translation: std::array::from_fn(|i| self.placements[i].translation.vector),
         }
-        Steps {
-            rotation,
-            translation,
-        }
+    }
+
+    /// A world vector (gravity) in the axes joint 1 turns in: the base placement's.
+    #[inline(always)]
+    fn in_first_placement(&self, v: &Vector3<f64>) -> Vector3<f64> {
+        self.placements[0].rotation.inverse_transform_vector(v)
     }
 
     /// Core RNEA: joint torques for `(q, qd, qdd)` under base acceleration `-gravity`, plus the
@@ -71,7 +76,22 @@ impl Model {
         qdd: &JointVector,
         gravity: &Vector3<f64>,
     ) -> JointVector {
-        let steps = self.steps(q);
+        match &self.twists {
+            Twists::Axes(k) => self.rnea_in(k, q, qd, qdd, gravity),
+            Twists::General(k) => self.rnea_in(k, q, qd, qdd, gravity),
+        }
+    }
+
+    #[inline(always)]
+    fn rnea_in<K: AxisRotation>(
+        &self,
+        twists: &[K; N_JOINTS],
+        q: &JointVector,
+        qd: &JointVector,
+        qdd: &JointVector,
+        gravity: &Vector3<f64>,
+    ) -> JointVector {
+        let chain = self.chain(twists, q);
         let ez = Vector3::z();
         let mut force = [Vector3::zeros(); N_JOINTS];
         let mut moment = [Vector3::zeros(); N_JOINTS];
@@ -79,16 +99,22 @@ impl Model {
         // Forward pass: velocities and accelerations of each body in its joint frame.
         let mut omega = Vector3::zeros();
         let mut omega_dot = Vector3::zeros();
-        let mut accel = -gravity;
+        let mut accel = -self.in_first_placement(gravity);
         for i in 0..N_JOINTS {
-            let rt = steps.rotation[i].transpose();
-            let p = &steps.translation[i];
-            // Origin acceleration, expressed in the parent frame then rotated.
-            let a_parent = accel + omega_dot.cross(p) + omega.cross(&omega.cross(p));
-            let omega_parent = rt * omega;
+            let step = &chain.rotation[i];
+            let p = &chain.translation[i];
+            // Origin acceleration, expressed in the parent frame then rotated (the base does
+            // not move: nothing to add for joint 1's origin).
+            let a_parent = if i == 0 {
+                accel
+            } else {
+                accel + omega_dot.cross(p) + omega.cross(&omega.cross(p))
+            };
+            let omega_parent = step.rotate_back(&omega);
             omega = omega_parent + ez * qd[i];
-            omega_dot = rt * omega_dot + omega_parent.cross(&ez) * qd[i] + ez * qdd[i];
-            accel = rt * a_parent;
+            omega_dot =
+                step.rotate_back(&omega_dot) + omega_parent.cross(&ez) * qd[i] + ez * qdd[i];
+            accel = step.rotate_back(&a_parent);
 
             let body = &self.bodies[i];
             let c = &body.com_m;
@@ -106,11 +132,12 @@ impl Model {
             let f = force[i] + f_child;
             let n = moment[i] + n_child;
             tau[i] = n.z + self.armature[i] * qdd[i];
-            // Express in the parent frame (about the parent's origin).
-            let r = &steps.rotation[i];
-            let p = &steps.translation[i];
-            f_child = r * f;
-            n_child = r * n + p.cross(&f_child);
+            if i > 0 {
+                // Express in the parent frame (about the parent's origin).
+                let step = &chain.rotation[i];
+                f_child = step.rotate(&f);
+                n_child = step.rotate(&n) + chain.translation[i].cross(&f_child);
+            }
         }
         tau
     }
@@ -125,14 +152,22 @@ impl Model {
     /// Gravity torque `g(q)`: the torque that holds the arm still at q (N m).
     #[inline]
     pub fn gravity(&self, q: &JointVector) -> JointVector {
-        let steps = self.steps(q);
+        match &self.twists {
+            Twists::Axes(k) => self.gravity_in(k, q),
+            Twists::General(k) => self.gravity_in(k, q),
+        }
+    }
+
+    #[inline(always)]
+    fn gravity_in<K: AxisRotation>(&self, twists: &[K; N_JOINTS], q: &JointVector) -> JointVector {
+        let chain = self.chain(twists, q);
         // With qd = qdd = 0 each body only feels the base acceleration -g, rotated down the
         // chain; the wrench of body i about its joint-frame origin is (m a, c x m a).
-        let mut accel = -self.gravity;
+        let mut accel = -self.in_first_placement(&self.gravity);
         let mut tau = JointVector::zeros();
         let mut force = [Vector3::zeros(); N_JOINTS];
         for i in 0..N_JOINTS {
-            accel = steps.rotation[i].transpose() * accel;
+            accel = chain.rotation[i].rotate_back(&accel);
             force[i] = accel * self.bodies[i].mass_kg;
         }
         let mut f_child = Vector3::zeros();
@@ -141,9 +176,11 @@ impl Model {
             let f = force[i] + f_child;
             let n = self.bodies[i].com_m.cross(&force[i]) + n_child;
             tau[i] = n.z;
-            let r = &steps.rotation[i];
-            f_child = r * f;
-            n_child = r * n + steps.translation[i].cross(&f_child);
+            if i > 0 {
+                let step = &chain.rotation[i];
+                f_child = step.rotate(&f);
+                n_child = step.rotate(&n) + chain.translation[i].cross(&f_child);
+            }
         }
         tau
     }
@@ -158,28 +195,31 @@ impl Model {
     /// on the diagonal if enabled (kg m^2). Symmetric positive definite.
     #[inline]
     pub fn inertia(&self, q: &JointVector) -> Matrix6<f64> {
-        let steps = self.steps(q);
+        match &self.twists {
+            Twists::Axes(k) => self.inertia_in(k, q),
+            Twists::General(k) => self.inertia_in(k, q),
+        }
+    }
+
+    #[inline(always)]
+    fn inertia_in<K: AxisRotation>(&self, twists: &[K; N_JOINTS], q: &JointVector) -> Matrix6<f64> {
+        let chain = self.chain(twists, q);
         // Composite bodies: mass, first moment h = m c and inertia about the joint-frame origin,
         // each in its own joint frame.
-        let mut mass = [0.0; N_JOINTS];
-        let mut first = [Vector3::zeros(); N_JOINTS];
-        let mut rot = [Matrix3::zeros(); N_JOINTS];
-        for i in 0..N_JOINTS {
-            mass[i] = self.bodies[i].mass_kg;
-            first[i] = self.bodies[i].first_moment();
-            rot[i] = self.bodies[i].inertia_about_origin();
-        }
+        let mut mass: [f64; N_JOINTS] = self.bodies.map(|b| b.mass_kg);
+        let mut first = self.first_moments;
+        let mut rot = self.inertias_about_origin;
         for i in (1..N_JOINTS).rev() {
             // Move composite i into joint frame i-1: h' = R h + m p,
             // I' = R I R^T + m(|p|^2 1 - p p^T) + 2 (p . Rh) 1 - p (Rh)^T - (Rh) p^T.
-            let r = &steps.rotation[i];
-            let p = &steps.translation[i];
+            let step = &chain.rotation[i];
+            let p = &chain.translation[i];
             let m = mass[i];
-            let rh = r * first[i];
+            let rh = step.rotate(&first[i]);
             let pp = p.dot(p);
             let cross_terms =
                 Matrix3::identity() * (2.0 * p.dot(&rh)) - p * rh.transpose() - rh * p.transpose();
-            let shifted = r * rot[i] * r.transpose()
+            let shifted = step.rotate_symmetric(&rot[i])
                 + (Matrix3::identity() * pp - p * p.transpose()) * m
                 + cross_terms;
             mass[i - 1] += m;
@@ -193,9 +233,9 @@ impl Model {
             let mut f = Vector3::z().cross(&first[i]);
             out[(i, i)] = n.z + self.armature[i];
             for j in (0..i).rev() {
-                let r = &steps.rotation[j + 1];
-                f = r * f;
-                n = r * n + steps.translation[j + 1].cross(&f);
+                let step = &chain.rotation[j + 1];
+                f = step.rotate(&f);
+                n = step.rotate(&n) + chain.translation[j + 1].cross(&f);
                 out[(i, j)] = n.z;
                 out[(j, i)] = n.z;
             }
@@ -267,6 +307,37 @@ mod tests {
         assert!((a - b).abs().max() < 1e-12, "{a} {b}");
         // Joint 1 turns about the vertical: gravity exerts no torque on it.
         assert!(a[0].abs() < 1e-12);
+    }
+
+    /// The PUMA's twists are quarter turns, so its dynamics run on axis swaps; the same
+    /// placements as rotation matrices (the path of any other twist) give the same numbers.
+    #[test]
+    fn the_axis_swaps_and_the_rotation_matrices_give_the_same_dynamics() {
+        for m in [Model::puma560(), Model::akb()] {
+            let Twists::Axes(swaps) = m.twists else {
+                panic!("the built-in sets' twists are quarter turns");
+            };
+            let matrices: [Matrix3<f64>; N_JOINTS] = std::array::from_fn(|i| {
+                if i == 0 {
+                    Matrix3::identity()
+                } else {
+                    *m.placements[i].rotation.matrix()
+                }
+            });
+            let q = JointVector::new(0.3, -0.2, 0.5, 1.0, -0.7, 0.2);
+            let qd = JointVector::new(-0.4, 0.9, 0.1, -1.3, 0.6, 2.0);
+            let qdd = JointVector::new(1.1, -0.3, 2.2, 0.5, -1.7, 0.8);
+            let g = m.gravity;
+            let (a, b) = (
+                m.rnea_in(&swaps, &q, &qd, &qdd, &g),
+                m.rnea_in(&matrices, &q, &qd, &qdd, &g),
+            );
+            assert!((a - b).amax() < 1e-12, "{a} {b}");
+            let (a, b) = (m.inertia_in(&swaps, &q), m.inertia_in(&matrices, &q));
+            assert!((a - b).amax() < 1e-12, "{a} {b}");
+            let (a, b) = (m.gravity_in(&swaps, &q), m.gravity_in(&matrices, &q));
+            assert!((a - b).amax() < 1e-12, "{a} {b}");
+        }
     }
 
     #[test]

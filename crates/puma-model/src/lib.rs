@@ -46,12 +46,14 @@
 // iterator chain over zipped arrays would hide the joint index the math is written in.
 #![allow(clippy::needless_range_loop)]
 
+mod aba;
 pub mod diffik;
 pub mod dynamics;
 pub mod ik;
 pub mod kinematics;
 pub mod model;
 pub mod params;
+mod placement;
 pub mod reference;
 pub mod rotation;
 pub mod tool;

@@ -172,6 +172,12 @@ pub struct Model {
     pub(crate) link_bodies: [BodyInertia; N_JOINTS],
     /// Bodies used by the dynamics: links, plus the payload on body 6.
     pub(crate) bodies: [BodyInertia; N_JOINTS],
+    /// Each body's first moment `m c` and inertia about its joint frame's origin (the
+    /// composite-rigid-body algorithm's starting composites), kept with `bodies`.
+    pub(crate) first_moments: [Vector3<f64>; N_JOINTS],
+    pub(crate) inertias_about_origin: [Matrix3<f64>; N_JOINTS],
+    /// The rotations of `placements[1..]` as the dynamics applies them.
+    pub(crate) twists: crate::placement::Twists,
     pub(crate) payload: Option<Payload>,
     /// The tool mounted with [`Model::mount_tool`], in this model's flange frame.
     pub(crate) mounted_tool: Option<crate::tool::MountedTool>,
@@ -321,6 +327,9 @@ impl Model {
             offsets_rad,
             link_bodies,
             bodies: link_bodies,
+            first_moments: [Vector3::zeros(); N_JOINTS],
+            inertias_about_origin: [Matrix3::zeros(); N_JOINTS],
+            twists: crate::placement::Twists::of(&placements),
             payload: None,
             mounted_tool: None,
             armature_full,
@@ -361,6 +370,8 @@ impl Model {
             let payload_in_j6 = payload_in_flange.transformed(&self.post_last);
             self.bodies[N_JOINTS - 1] = self.bodies[N_JOINTS - 1].combined(&payload_in_j6);
         }
+        self.first_moments = self.bodies.map(|b| b.first_moment());
+        self.inertias_about_origin = self.bodies.map(|b| b.inertia_about_origin());
         self.armature = match self.armature_override {
             Some(a) => a,
             None if self.motor_inertia => self.armature_full,

@@ -1,0 +1,220 @@
+//! Forward dynamics by the articulated-body algorithm (Featherstone, *Rigid Body Dynamics
+//! Algorithms*, 2008, ch. 7, table 7.1): `qdd` from `(q, qd, tau)` in three passes over the
+//! chain, O(n), without forming or factorising the inertia matrix.
+//!
+//! Spatial vectors are kept as their two 3-vectors in each joint frame, motion as (angular,
+//! linear velocity of the frame's origin) and force as (moment about the origin, force); an
+//! articulated inertia as its three blocks `[[A, B], [B^T, C]]` (A and C symmetric). Joint i
+//! turns about its frame's z axis, so its motion subspace `S` is `(e_z, 0)`: `I S` is a column
+//! of the blocks and `S^T f` a component, with no multiplication. The rotor armature `Jm G^2`
+//! adds to the joint's own `D = S^T I^A S`, as a rotor spinning with the joint does.
+
+use nalgebra::{Matrix3, Vector3};
+
+use crate::model::Model;
+use crate::placement::{AxisRotation, StepRotation, Twists};
+use crate::{JointVector, N_JOINTS};
+
+/// `v^` such that `v^ w = v x w`.
+#[inline(always)]
+fn hat(v: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
+}
+
+/// An articulated (or rigid) body's spatial inertia about its frame's origin.
+#[derive(Clone, Copy)]
+struct Articulated {
+    /// Angular-angular block (symmetric).
+    a: Matrix3<f64>,
+    /// Angular-linear block.
+    b: Matrix3<f64>,
+    /// Linear-linear block (symmetric).
+    c: Matrix3<f64>,
+}
+
+impl Model {
+    /// Forward dynamics `qdd = M^-1 (tau - C(q, qd) qd - g(q))` by the articulated-body
+    /// algorithm, rotor armature included if enabled, no friction (rad/s^2).
+    #[inline]
+    pub fn forward_dynamics_aba(
+        &self,
+        q: &JointVector,
+        qd: &JointVector,
+        tau: &JointVector,
+    ) -> JointVector {
+        match &self.twists {
+            Twists::Axes(k) => self.aba_in(k, q, qd, tau),
+            Twists::General(k) => self.aba_in(k, q, qd, tau),
+        }
+    }
+
+    #[inline(always)]
+    fn aba_in<K: AxisRotation>(
+        &self,
+        twists: &[K; N_JOINTS],
+        q: &JointVector,
+        qd: &JointVector,
+        tau: &JointVector,
+    ) -> JointVector {
+        let trig = self.joint_trig(q);
+        let step: [StepRotation<K>; N_JOINTS] =
+            std::array::from_fn(|i| StepRotation::new(twists[i], trig.sin[i], trig.cos[i]));
+        let origin = |i: usize| self.placements[i].translation.vector;
+        let ez = Vector3::z();
+
+        // Pass 1, outward: each body's velocity, its velocity-product acceleration c and its
+        // bias force p = v x* (I v); the articulated inertias start as the rigid bodies'.
+        let mut inertia = [Articulated {
+            a: Matrix3::zeros(),
+            b: Matrix3::zeros(),
+            c: Matrix3::zeros(),
+        }; N_JOINTS];
+        let mut bias_n = [Vector3::zeros(); N_JOINTS];
+        let mut bias_f = [Vector3::zeros(); N_JOINTS];
+        let mut c_angular = [Vector3::zeros(); N_JOINTS];
+        let mut c_linear = [Vector3::zeros(); N_JOINTS];
+        let mut omega = Vector3::zeros();
+        let mut velocity = Vector3::zeros();
+        for i in 0..N_JOINTS {
+            // The base does not move: joint 1's origin has no velocity to carry.
+            let carried = if i == 0 {
+                Vector3::zeros()
+            } else {
+                velocity + omega.cross(&origin(i))
+            };
+            velocity = step[i].rotate_back(&carried);
+            omega = step[i].rotate_back(&omega) + ez * qd[i];
+            let turn = ez * qd[i];
+            c_angular[i] = omega.cross(&turn);
+            c_linear[i] = velocity.cross(&turn);
+
+            let body = &self.bodies[i];
+            let m = body.mass_kg;
+            let h = &self.first_moments[i];
+            let rigid = Articulated {
+                a: self.inertias_about_origin[i],
+                b: hat(h),
+                c: Matrix3::identity() * m,
+            };
+            // I v: the moment about the origin and the force of the body's momentum.
+            let momentum_n = rigid.a * omega + h.cross(&velocity);
+            let momentum_f = velocity * m - h.cross(&omega);
+            bias_n[i] = omega.cross(&momentum_n) + velocity.cross(&momentum_f);
+            bias_f[i] = omega.cross(&momentum_f);
+            inertia[i] = rigid;
+        }
+
+        // Pass 2, inward: each joint's articulated inertia and bias, what the joint cannot
+        // take passed to its parent.
+        let mut u_angular = [Vector3::zeros(); N_JOINTS];
+        let mut u_linear = [Vector3::zeros(); N_JOINTS];
+        let mut d = [0.0; N_JOINTS];
+        let mut u = [0.0; N_JOINTS];
+        for i in (0..N_JOINTS).rev() {
+            let ia = inertia[i];
+            // U = I^A S, D = S^T U + armature, u = tau - S^T p^A.
+            let ua = ia.a.column(2).into_owned();
+            let ul = ia.b.row(2).transpose();
+            d[i] = ua.z + self.armature[i];
+            u[i] = tau[i] - bias_n[i].z;
+            u_angular[i] = ua;
+            u_linear[i] = ul;
+            if i == 0 {
+                break;
+            }
+            let inv_d = 1.0 / d[i];
+            let a = ia.a - ua * ua.transpose() * inv_d;
+            let b = ia.b - ua * ul.transpose() * inv_d;
+            let c = ia.c - ul * ul.transpose() * inv_d;
+            let gain = u[i] * inv_d;
+            let pn = bias_n[i] + a * c_angular[i] + b * c_linear[i] + ua * gain;
+            let pf = bias_f[i] + b.tr_mul(&c_angular[i]) + c * c_linear[i] + ul * gain;
+            // Into the parent's frame: rotate every block, then move the origin by p.
+            let s = &step[i];
+            let p = origin(i);
+            let ar = s.rotate_symmetric(&a);
+            let br = s.rotate_matrix(&b);
+            let cr = s.rotate_symmetric(&c);
+            let ph = hat(&p);
+            let pc = ph * cr;
+            let parent = &mut inertia[i - 1];
+            parent.a += ar + ph * br.transpose() - br * ph - pc * ph;
+            parent.b += br + pc;
+            parent.c += cr;
+            let f = s.rotate(&pf);
+            bias_f[i - 1] += f;
+            bias_n[i - 1] += s.rotate(&pn) + p.cross(&f);
+        }
+
+        // Pass 3, outward: accelerations from the base's (gravity as an upward acceleration of
+        // the base, in the axes joint 1 turns in), each joint's from what its body takes.
+        let mut qdd = JointVector::zeros();
+        let mut alpha = Vector3::zeros();
+        let mut accel = -self.placements[0]
+            .rotation
+            .inverse_transform_vector(&self.gravity);
+        for i in 0..N_JOINTS {
+            let carried = if i == 0 {
+                accel
+            } else {
+                accel + alpha.cross(&origin(i))
+            };
+            accel = step[i].rotate_back(&carried) + c_linear[i];
+            alpha = step[i].rotate_back(&alpha) + c_angular[i];
+            qdd[i] = (u[i] - u_angular[i].dot(&alpha) - u_linear[i].dot(&accel)) / d[i];
+            alpha.z += qdd[i];
+        }
+        qdd
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::Payload;
+
+    fn states() -> Vec<(JointVector, JointVector, JointVector)> {
+        // A small deterministic spread of postures, speeds and torques.
+        (0..40)
+            .map(|k| {
+                let t = k as f64;
+                (
+                    JointVector::from_fn(|i, _| (0.7 * t + 1.3 * i as f64).sin() * 2.0),
+                    JointVector::from_fn(|i, _| (0.3 * t - 0.9 * i as f64).cos() * 1.5),
+                    JointVector::from_fn(|i, _| (1.1 * t + 0.4 * i as f64).sin() * 40.0),
+                )
+            })
+            .collect()
+    }
+
+    /// The articulated-body algorithm against the inertia matrix's Cholesky solve (the
+    /// reference), and against inverse dynamics: `rnea(q, qd, aba(q, qd, tau)) = tau`.
+    #[test]
+    fn the_articulated_body_algorithm_agrees_with_the_inertia_matrix_and_inverse_dynamics() {
+        let mut loaded = Model::puma560();
+        loaded.set_payload(Some(Payload {
+            mass_kg: 1.5,
+            com_in_flange_m: Vector3::new(0.02, -0.01, 0.08),
+            inertia_com_kg_m2: Matrix3::from_diagonal(&Vector3::new(2e-3, 3e-3, 1e-3)),
+        }));
+        let mut no_rotors = Model::akb();
+        no_rotors.set_motor_inertia(false);
+        for model in [Model::puma560(), Model::akb(), loaded, no_rotors] {
+            for (q, qd, tau) in states() {
+                let aba = model.forward_dynamics_aba(&q, &qd, &tau);
+                let reference = model.forward_dynamics(&q, &qd, &tau).unwrap();
+                let scale = reference.amax().max(1.0);
+                assert!(
+                    (aba - reference).amax() < 1e-9 * scale,
+                    "{}: {aba} against {reference}",
+                    model.params().name
+                );
+                let back = model.rnea(&q, &qd, &aba);
+                assert!(
+                    (back - tau).amax() < 1e-9 * tau.amax().max(1.0),
+                    "{back} {tau}"
+                );
+            }
+        }
+    }
+}
