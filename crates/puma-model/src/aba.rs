@@ -21,6 +21,17 @@ fn hat(v: &Vector3<f64>) -> Matrix3<f64> {
     Matrix3::new(0.0, -v.z, v.y, v.z, 0.0, -v.x, -v.y, v.x, 0.0)
 }
 
+/// `v^ M`: every column of `M` crossed with `v` (six multiplications a column, where a
+/// product with the skew matrix `v^` would spend nine).
+#[inline(always)]
+fn cross_columns(v: &Vector3<f64>, m: &Matrix3<f64>) -> Matrix3<f64> {
+    Matrix3::from_columns(&[
+        v.cross(&m.column(0).into_owned()),
+        v.cross(&m.column(1).into_owned()),
+        v.cross(&m.column(2).into_owned()),
+    ])
+}
+
 /// An articulated (or rigid) body's spatial inertia about its frame's origin.
 #[derive(Clone, Copy)]
 struct Articulated {
@@ -123,22 +134,26 @@ impl Model {
                 break;
             }
             let inv_d = 1.0 / d[i];
-            let a = ia.a - ua * ua.transpose() * inv_d;
-            let b = ia.b - ua * ul.transpose() * inv_d;
-            let c = ia.c - ul * ul.transpose() * inv_d;
+            let (ua_d, ul_d) = (ua * inv_d, ul * inv_d);
+            let a = ia.a - ua_d * ua.transpose();
+            let b = ia.b - ua_d * ul.transpose();
+            let c = ia.c - ul_d * ul.transpose();
             let gain = u[i] * inv_d;
             let pn = bias_n[i] + a * c_angular[i] + b * c_linear[i] + ua * gain;
             let pf = bias_f[i] + b.tr_mul(&c_angular[i]) + c * c_linear[i] + ul * gain;
-            // Into the parent's frame: rotate every block, then move the origin by p.
+            // Into the parent's frame: rotate every block, then move the origin by p,
+            // A += p^ B^T - B p^ - p^ C p^, B += p^ C (with B p^ = -(p^ B^T)^T and
+            // (p^ C) p^ = -(p^ (p^ C)^T)^T: crosses, no skew-matrix products).
             let s = &step[i];
             let p = origin(i);
             let ar = s.rotate_symmetric(&a);
             let br = s.rotate_matrix(&b);
             let cr = s.rotate_symmetric(&c);
-            let ph = hat(&p);
-            let pc = ph * cr;
+            let pbt = cross_columns(&p, &br.transpose());
+            let pc = cross_columns(&p, &cr);
+            let pcp = -cross_columns(&p, &pc.transpose()).transpose();
             let parent = &mut inertia[i - 1];
-            parent.a += ar + ph * br.transpose() - br * ph - pc * ph;
+            parent.a += ar + pbt + pbt.transpose() - pcp;
             parent.b += br + pc;
             parent.c += cr;
             let f = s.rotate(&pf);
