@@ -47,6 +47,32 @@ pub enum HistoryError {
     },
 }
 
+/// How long a connection waits for another's lock on the file.
+const BUSY_TIMEOUT: std::time::Duration = std::time::Duration::from_secs(10);
+
+/// Runs `op` again while SQLite reports the file busy or locked, until `deadline`.
+fn retry_while_busy<T>(
+    deadline: std::time::Instant,
+    mut op: impl FnMut() -> rusqlite::Result<T>,
+) -> rusqlite::Result<T> {
+    loop {
+        match op() {
+            Err(rusqlite::Error::SqliteFailure(e, m))
+                if matches!(
+                    e.code,
+                    rusqlite::ErrorCode::DatabaseBusy | rusqlite::ErrorCode::DatabaseLocked
+                ) =>
+            {
+                if std::time::Instant::now() >= deadline {
+                    return Err(rusqlite::Error::SqliteFailure(e, m));
+                }
+                std::thread::sleep(std::time::Duration::from_millis(5));
+            }
+            other => return other,
+        }
+    }
+}
+
 /// An open history database.
 pub struct History {
     conn: Connection,
@@ -60,38 +86,45 @@ impl History {
             path: path.to_path_buf(),
             source,
         };
-        let mut conn = Connection::open(path).map_err(wrap)?;
+        let conn = Connection::open(path).map_err(wrap)?;
         // Several processes or connections at once (the task node's journal, its coordinator,
         // `puma history`): wait for the other's lock rather than fail.
-        conn.busy_timeout(std::time::Duration::from_secs(10))
-            .map_err(wrap)?;
+        conn.busy_timeout(BUSY_TIMEOUT).map_err(wrap)?;
+        // Switching a new file to WAL, and starting the schema's transaction while another
+        // connection switches it, can report the file locked without SQLite's busy handler
+        // waiting: those are retried, for as long as the busy timeout.
+        let deadline = std::time::Instant::now() + BUSY_TIMEOUT;
         // WAL: readers (`puma history`) do not block the task node's writes. FULL: a commit
         // is on disk when it returns, so a task recorded before a crash is in the file after.
-        conn.pragma_update(None, "journal_mode", "WAL")
+        retry_while_busy(deadline, || conn.pragma_update(None, "journal_mode", "WAL"))
             .map_err(wrap)?;
         conn.pragma_update(None, "synchronous", "FULL")
             .map_err(wrap)?;
         // The version is read and the migrations run under one write lock: two connections
         // opening a new file at once must not both create its tables.
-        let tx = conn
-            .transaction_with_behavior(rusqlite::TransactionBehavior::Immediate)
-            .map_err(wrap)?;
-        let found: u32 = tx
-            .pragma_query_value(None, "user_version", |r| r.get(0))
-            .map_err(wrap)?;
-        if found > SCHEMA_VERSION {
-            return Err(HistoryError::NewerSchema {
-                path: path.to_path_buf(),
-                found,
-                supported: SCHEMA_VERSION,
-            });
-        }
-        for (i, migration) in MIGRATIONS.iter().enumerate().skip(found as usize) {
-            tx.execute_batch(migration).map_err(wrap)?;
-            tx.pragma_update(None, "user_version", i as u32 + 1)
+        retry_while_busy(deadline, || conn.execute_batch("BEGIN IMMEDIATE")).map_err(wrap)?;
+        let migrated = (|| -> Result<(), HistoryError> {
+            let found: u32 = conn
+                .pragma_query_value(None, "user_version", |r| r.get(0))
                 .map_err(wrap)?;
+            if found > SCHEMA_VERSION {
+                return Err(HistoryError::NewerSchema {
+                    path: path.to_path_buf(),
+                    found,
+                    supported: SCHEMA_VERSION,
+                });
+            }
+            for (i, migration) in MIGRATIONS.iter().enumerate().skip(found as usize) {
+                conn.execute_batch(migration).map_err(wrap)?;
+                conn.pragma_update(None, "user_version", i as u32 + 1)
+                    .map_err(wrap)?;
+            }
+            conn.execute_batch("COMMIT").map_err(wrap)
+        })();
+        if let Err(e) = migrated {
+            let _ = conn.execute_batch("ROLLBACK");
+            return Err(e);
         }
-        tx.commit().map_err(wrap)?;
         Ok(Self {
             conn,
             path: path.to_path_buf(),
