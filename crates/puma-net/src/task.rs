@@ -142,7 +142,7 @@ impl TaskNode {
         );
         // Tasks of clients that asked to be watched, by client id, and the clients whose
         // liveliness token went away.
-        let by_client: Arc<Mutex<HashMap<String, Vec<u64>>>> = Arc::default();
+        let by_client: ClientTasks = Arc::default();
         let departed: Arc<Mutex<HashSet<String>>> = Arc::default();
         let queryable = {
             let executor = executor.clone();
@@ -241,6 +241,27 @@ impl TaskNode {
     }
 }
 
+/// The tasks running for each watched client, by client id.
+type ClientTasks = Arc<Mutex<HashMap<String, Vec<u64>>>>;
+
+/// Registers the task `task_id` as `client`'s, to be cancelled if the client goes away.
+fn register(by_client: &ClientTasks, client: &str, task_id: u64) {
+    by_client
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .entry(client.to_string())
+        .or_default()
+        .push(task_id);
+}
+
+/// The task `task_id` of `client` is over.
+fn forget(by_client: &ClientTasks, client: &str, task_id: u64) {
+    let mut map = by_client.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some(v) = map.get_mut(client) {
+        v.retain(|t| *t != task_id);
+    }
+}
+
 /// Cancels the task `task_id` (nothing if it is over).
 fn cancel(executor: &TaskExecutor, task_id: u64) {
     executor.submit(
@@ -262,29 +283,21 @@ fn cancel(executor: &TaskExecutor, task_id: u64) {
 /// registration), and no move started for a client that has gone.
 struct ClientWatch {
     client: String,
-    by_client: Arc<Mutex<HashMap<String, Vec<u64>>>>,
+    by_client: ClientTasks,
     departed: Arc<Mutex<HashSet<String>>>,
     executor: Arc<TaskExecutor>,
 }
 
 impl TaskWatch for ClientWatch {
     fn submitted(&self, task_id: u64) {
-        self.by_client
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .entry(self.client.clone())
-            .or_default()
-            .push(task_id);
+        register(&self.by_client, &self.client, task_id);
         if self.abandoned() {
             cancel(&self.executor, task_id);
         }
     }
 
     fn finished(&self, task_id: u64) {
-        let mut map = self.by_client.lock().unwrap_or_else(|e| e.into_inner());
-        if let Some(v) = map.get_mut(&self.client) {
-            v.retain(|t| *t != task_id);
-        }
+        forget(&self.by_client, &self.client, task_id);
     }
 
     fn abandoned(&self) -> bool {
@@ -297,7 +310,7 @@ impl TaskWatch for ClientWatch {
 
 fn submit(
     executor: &TaskExecutor,
-    by_client: &Arc<Mutex<HashMap<String, Vec<u64>>>>,
+    by_client: &ClientTasks,
     events: &Arc<zenoh::pubsub::Publisher<'static>>,
     request: TaskRequest,
     query: zenoh::query::Query,
@@ -310,10 +323,7 @@ fn submit(
         let client = client.clone();
         move |task_id: u64| {
             if let Some(c) = &client {
-                let mut map = by_client.lock().unwrap_or_else(|e| e.into_inner());
-                if let Some(v) = map.get_mut(c) {
-                    v.retain(|t| *t != task_id);
-                }
+                forget(&by_client, c, task_id);
             }
         }
     };
@@ -347,12 +357,7 @@ fn submit(
         id
     };
     if let Some(c) = client {
-        by_client
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .entry(c)
-            .or_default()
-            .push(id);
+        register(by_client, &c, id);
     }
 }
 

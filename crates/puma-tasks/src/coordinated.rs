@@ -6,7 +6,7 @@
 //! chosen, every alternative's probability and the trials it rests on, the entropy, and what the
 //! run taught.
 
-use std::sync::{mpsc, Mutex};
+use std::sync::Mutex;
 
 use puma_coordinator::{AutomatonStore, Choice, Coordinator, Lesson, Outcome, Requirements};
 use serde_json::{json, Value};
@@ -75,22 +75,13 @@ fn run_watched(
     request: TaskRequest,
     watch: Option<&dyn TaskWatch>,
 ) -> TaskOutcome {
-    let (tx, rx) = mpsc::channel();
-    let name = request.task.name();
-    let id = executor.submit(
-        request,
-        Box::new(move |o| {
-            let _ = tx.send(o);
-        }),
-    );
-    if let Some(w) = watch {
-        w.submitted(id);
-    }
-    let outcome = rx.recv().unwrap_or_else(|_| {
-        TaskOutcome::failed(id, name, TaskError::link("the task executor has stopped"))
+    let outcome = executor.run_telling(request, |id| {
+        if let Some(w) = watch {
+            w.submitted(id);
+        }
     });
     if let Some(w) = watch {
-        w.finished(id);
+        w.finished(outcome.task_id);
     }
     outcome
 }

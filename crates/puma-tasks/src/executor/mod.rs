@@ -280,6 +280,12 @@ impl TaskExecutor {
 
     /// Runs a task and waits for its outcome.
     pub fn run(&self, request: TaskRequest) -> TaskOutcome {
+        self.run_telling(request, |_| {})
+    }
+
+    /// Runs a task and waits for its outcome, telling `submitted` the task's id as soon as it
+    /// has one (so that the task can be cancelled while it runs).
+    pub fn run_telling(&self, request: TaskRequest, submitted: impl FnOnce(u64)) -> TaskOutcome {
         let (tx, rx) = mpsc::channel();
         let name = request.task.name();
         let id = self.submit(
@@ -288,6 +294,7 @@ impl TaskExecutor {
                 let _ = tx.send(o);
             }),
         );
+        submitted(id);
         rx.recv().unwrap_or_else(|_| {
             TaskOutcome::failed(id, name, TaskError::link("the task executor has stopped"))
         })
