@@ -109,9 +109,16 @@ pub fn run(model: &Model, plant: &ArmParams, effort: Effort) -> Vec<Timing> {
     });
     time(
         "fdyn_ns",
-        "forward dynamics (CRBA + RNEA + Cholesky)",
+        "forward dynamics (inertia matrix and bias, LDL^T)",
         &mut |i| {
             let _ = black_box(model.forward_dynamics(black_box(&q[i]), &qd[i], &qdd[i]));
+        },
+    );
+    time(
+        "fdyn_aba_ns",
+        "forward dynamics (articulated-body algorithm)",
+        &mut |i| {
+            black_box(model.forward_dynamics_aba(black_box(&q[i]), &qd[i], &qdd[i]));
         },
     );
     for (key, what, name) in [

@@ -11,6 +11,7 @@
 
 use nalgebra::{Matrix3, Vector3};
 
+use crate::isa::fastest;
 use crate::model::Model;
 use crate::placement::{AxisRotation, StepRotation, Twists};
 use crate::{JointVector, N_JOINTS};
@@ -53,10 +54,10 @@ impl Model {
         qd: &JointVector,
         tau: &JointVector,
     ) -> JointVector {
-        match &self.twists {
+        fastest!(match &self.twists {
             Twists::Axes(k) => self.aba_in(k, q, qd, tau),
             Twists::General(k) => self.aba_in(k, q, qd, tau),
-        }
+        })
     }
 
     #[inline(always)]
@@ -103,7 +104,7 @@ impl Model {
             let m = body.mass_kg;
             let h = &self.first_moments[i];
             let rigid = Articulated {
-                a: self.inertias_about_origin[i],
+                a: self.inertias_about_origin[i].matrix(),
                 b: hat(h),
                 c: Matrix3::identity() * m,
             };
@@ -202,10 +203,12 @@ mod tests {
             .collect()
     }
 
-    /// The articulated-body algorithm against the inertia matrix's Cholesky solve (the
-    /// reference), and against inverse dynamics: `rnea(q, qd, aba(q, qd, tau)) = tau`.
+    /// Both forward dynamics, the articulated-body algorithm and the inertia matrix's LDL^T
+    /// solve, against the reference: the inertia matrix and the bias torques each computed on
+    /// their own and solved by nalgebra's Cholesky; and against inverse dynamics,
+    /// `rnea(q, qd, qdd(q, qd, tau)) = tau`.
     #[test]
-    fn the_articulated_body_algorithm_agrees_with_the_inertia_matrix_and_inverse_dynamics() {
+    fn both_forward_dynamics_agree_with_the_inertia_matrix_and_inverse_dynamics() {
         let mut loaded = Model::puma560();
         loaded.set_payload(Some(Payload {
             mass_kg: 1.5,
@@ -216,19 +219,29 @@ mod tests {
         no_rotors.set_motor_inertia(false);
         for model in [Model::puma560(), Model::akb(), loaded, no_rotors] {
             for (q, qd, tau) in states() {
-                let aba = model.forward_dynamics_aba(&q, &qd, &tau);
-                let reference = model.forward_dynamics(&q, &qd, &tau).unwrap();
+                let bias = model.rnea(&q, &qd, &JointVector::zeros());
+                let reference = model.inertia(&q).cholesky().unwrap().solve(&(tau - bias));
                 let scale = reference.amax().max(1.0);
-                assert!(
-                    (aba - reference).amax() < 1e-9 * scale,
-                    "{}: {aba} against {reference}",
-                    model.params().name
-                );
-                let back = model.rnea(&q, &qd, &aba);
-                assert!(
-                    (back - tau).amax() < 1e-9 * tau.amax().max(1.0),
-                    "{back} {tau}"
-                );
+                let aba = model.forward_dynamics_aba(&q, &qd, &tau);
+                // The same bits as compiled for the baseline (see `crate::isa`).
+                let Twists::Axes(k) = model.twists else {
+                    panic!("the built-in sets' twists are quarter turns");
+                };
+                let baseline = crate::isa::run_baseline(|| model.aba_in(&k, &q, &qd, &tau));
+                assert_eq!(aba, baseline);
+                let ldlt = model.forward_dynamics(&q, &qd, &tau).unwrap();
+                for qdd in [aba, ldlt] {
+                    assert!(
+                        (qdd - reference).amax() < 1e-9 * scale,
+                        "{}: {qdd} against {reference}",
+                        model.params().name
+                    );
+                    let back = model.rnea(&q, &qd, &qdd);
+                    assert!(
+                        (back - tau).amax() < 1e-9 * tau.amax().max(1.0),
+                        "{back} {tau}"
+                    );
+                }
             }
         }
     }

@@ -1,6 +1,6 @@
 //! Rigid-body dynamics: recursive Newton-Euler (RNEA), composite-rigid-body inertia matrix
 //! (CRBA), gravity and Coriolis/centrifugal vectors, joint friction, and forward dynamics by
-//! Cholesky factorisation.
+//! LDL^T factorisation of the inertia matrix.
 //!
 //! # The seed paper's equation, term by term
 //!
@@ -24,12 +24,14 @@
 //!
 //! Units: q in rad, qd in rad/s, qdd in rad/s^2, torques in N m at the joint.
 
-use nalgebra::{Matrix3, Matrix6, Vector3};
+use nalgebra::{Matrix6, Vector3};
 use thiserror::Error;
 
+use crate::isa::fastest;
 use crate::model::Model;
 use crate::placement::{AxisRotation, StepRotation, Twists};
-use crate::{JointVector, N_JOINTS};
+use crate::symmetric::Symmetric3;
+use crate::{JointVector, Pose, N_JOINTS};
 
 /// Failure of forward dynamics.
 #[derive(Debug, Error, Clone, Copy, PartialEq)]
@@ -43,20 +45,28 @@ pub enum DynamicsError {
 /// its parent, `K_i Rz(q_i)` applied as its structure allows ([`AxisRotation`]), and its origin
 /// there. Joint 1's rotation leaves out the base's placement, which enters through gravity
 /// only: expressed in the placement's axes once, it is what joint 1's turn rotates.
-struct Chain<K> {
+struct Chain<'a, K> {
     rotation: [StepRotation<K>; N_JOINTS],
-    translation: [Vector3<f64>; N_JOINTS],
+    placements: &'a [Pose; N_JOINTS],
+}
+
+impl<K> Chain<'_, K> {
+    /// Joint frame i's origin in its parent frame (m).
+    #[inline(always)]
+    fn origin(&self, i: usize) -> &Vector3<f64> {
+        &self.placements[i].translation.vector
+    }
 }
 
 impl Model {
     #[inline(always)]
-    fn chain<K: AxisRotation>(&self, twists: &[K; N_JOINTS], q: &JointVector) -> Chain<K> {
+    fn chain<K: AxisRotation>(&self, twists: &[K; N_JOINTS], q: &JointVector) -> Chain<'_, K> {
         let trig = self.joint_trig(q);
         Chain {
             rotation: std::array::from_fn(|i| {
                 StepRotation::new(twists[i], trig.sin[i], trig.cos[i])
             }),
-            translation: std::array::from_fn(|i| self.placements[i].translation.vector),
+            placements: &self.placements,
         }
     }
 
@@ -76,45 +86,45 @@ impl Model {
         qdd: &JointVector,
         gravity: &Vector3<f64>,
     ) -> JointVector {
-        match &self.twists {
-            Twists::Axes(k) => self.rnea_in(k, q, qd, qdd, gravity),
-            Twists::General(k) => self.rnea_in(k, q, qd, qdd, gravity),
-        }
+        fastest!(match &self.twists {
+            Twists::Axes(k) => self.rnea_on(&self.chain(k, q), qd, qdd, gravity),
+            Twists::General(k) => self.rnea_on(&self.chain(k, q), qd, qdd, gravity),
+        })
     }
 
     #[inline(always)]
-    fn rnea_in<K: AxisRotation>(
+    fn rnea_on<K: AxisRotation>(
         &self,
-        twists: &[K; N_JOINTS],
-        q: &JointVector,
+        chain: &Chain<'_, K>,
         qd: &JointVector,
         qdd: &JointVector,
         gravity: &Vector3<f64>,
     ) -> JointVector {
-        let chain = self.chain(twists, q);
-        let ez = Vector3::z();
         let mut force = [Vector3::zeros(); N_JOINTS];
         let mut moment = [Vector3::zeros(); N_JOINTS];
 
-        // Forward pass: velocities and accelerations of each body in its joint frame.
-        let mut omega = Vector3::zeros();
-        let mut omega_dot = Vector3::zeros();
-        let mut accel = -self.in_first_placement(gravity);
+        // Forward pass: velocities and accelerations of each body in its joint frame. Every
+        // joint turns about its own z axis, so its rates add to z alone: written out, because
+        // the compiler may not drop the products with an axis's zeros (0 x is not 0 for every
+        // float x). Joint 1 turns about the fixed base, so its body's rates lie along z.
+        let mut omega = Vector3::new(0.0, 0.0, qd[0]);
+        let mut omega_dot = Vector3::new(0.0, 0.0, qdd[0]);
+        let mut accel = chain.rotation[0].rotate_back(&-self.in_first_placement(gravity));
         for i in 0..N_JOINTS {
-            let step = &chain.rotation[i];
-            let p = &chain.translation[i];
-            // Origin acceleration, expressed in the parent frame then rotated (the base does
-            // not move: nothing to add for joint 1's origin).
-            let a_parent = if i == 0 {
-                accel
-            } else {
-                accel + omega_dot.cross(p) + omega.cross(&omega.cross(p))
-            };
-            let omega_parent = step.rotate_back(&omega);
-            omega = omega_parent + ez * qd[i];
-            omega_dot =
-                step.rotate_back(&omega_dot) + omega_parent.cross(&ez) * qd[i] + ez * qdd[i];
-            accel = step.rotate_back(&a_parent);
+            if i > 0 {
+                let step = &chain.rotation[i];
+                let p = chain.origin(i);
+                // Origin acceleration, in the parent frame and then in this one.
+                let a_parent = accel + omega_dot.cross(p) + omega.cross(&omega.cross(p));
+                let omega_parent = step.rotate_back(&omega);
+                omega = omega_parent;
+                omega.z += qd[i];
+                // d/dt of the joint's turn seen from the moving parent: omega_parent x z qd.
+                omega_dot = step.rotate_back(&omega_dot)
+                    + Vector3::new(omega_parent.y * qd[i], -omega_parent.x * qd[i], 0.0);
+                omega_dot.z += qdd[i];
+                accel = step.rotate_back(&a_parent);
+            }
 
             let body = &self.bodies[i];
             let c = &body.com_m;
@@ -136,7 +146,7 @@ impl Model {
                 // Express in the parent frame (about the parent's origin).
                 let step = &chain.rotation[i];
                 f_child = step.rotate(&f);
-                n_child = step.rotate(&n) + chain.translation[i].cross(&f_child);
+                n_child = step.rotate(&n) + chain.origin(i).cross(&f_child);
             }
         }
         tau
@@ -152,15 +162,14 @@ impl Model {
     /// Gravity torque `g(q)`: the torque that holds the arm still at q (N m).
     #[inline]
     pub fn gravity(&self, q: &JointVector) -> JointVector {
-        match &self.twists {
-            Twists::Axes(k) => self.gravity_in(k, q),
-            Twists::General(k) => self.gravity_in(k, q),
-        }
+        fastest!(match &self.twists {
+            Twists::Axes(k) => self.gravity_on(&self.chain(k, q)),
+            Twists::General(k) => self.gravity_on(&self.chain(k, q)),
+        })
     }
 
     #[inline(always)]
-    fn gravity_in<K: AxisRotation>(&self, twists: &[K; N_JOINTS], q: &JointVector) -> JointVector {
-        let chain = self.chain(twists, q);
+    fn gravity_on<K: AxisRotation>(&self, chain: &Chain<'_, K>) -> JointVector {
         // With qd = qdd = 0 each body only feels the base acceleration -g, rotated down the
         // chain; the wrench of body i about its joint-frame origin is (m a, c x m a).
         let mut accel = -self.in_first_placement(&self.gravity);
@@ -179,7 +188,7 @@ impl Model {
             if i > 0 {
                 let step = &chain.rotation[i];
                 f_child = step.rotate(&f);
-                n_child = step.rotate(&n) + chain.translation[i].cross(&f_child);
+                n_child = step.rotate(&n) + chain.origin(i).cross(&f_child);
             }
         }
         tau
@@ -195,47 +204,45 @@ impl Model {
     /// on the diagonal if enabled (kg m^2). Symmetric positive definite.
     #[inline]
     pub fn inertia(&self, q: &JointVector) -> Matrix6<f64> {
-        match &self.twists {
-            Twists::Axes(k) => self.inertia_in(k, q),
-            Twists::General(k) => self.inertia_in(k, q),
-        }
+        fastest!(match &self.twists {
+            Twists::Axes(k) => self.inertia_on(&self.chain(k, q)),
+            Twists::General(k) => self.inertia_on(&self.chain(k, q)),
+        })
     }
 
     #[inline(always)]
-    fn inertia_in<K: AxisRotation>(&self, twists: &[K; N_JOINTS], q: &JointVector) -> Matrix6<f64> {
-        let chain = self.chain(twists, q);
+    fn inertia_on<K: AxisRotation>(&self, chain: &Chain<'_, K>) -> Matrix6<f64> {
         // Composite bodies: mass, first moment h = m c and inertia about the joint-frame origin,
         // each in its own joint frame.
         let mut mass: [f64; N_JOINTS] = self.bodies.map(|b| b.mass_kg);
         let mut first = self.first_moments;
         let mut rot = self.inertias_about_origin;
         for i in (1..N_JOINTS).rev() {
-            // Move composite i into joint frame i-1: h' = R h + m p,
-            // I' = R I R^T + m(|p|^2 1 - p p^T) + 2 (p . Rh) 1 - p (Rh)^T - (Rh) p^T.
+            // Move composite i into joint frame i-1: with r = R h its first moment in the
+            // parent's axes, h' = r + m p, and
+            // I' = R I R^T + m(|p|^2 1 - p p^T) + 2 (p . r) 1 - p r^T - r p^T.
             let step = &chain.rotation[i];
-            let p = &chain.translation[i];
+            let p = chain.origin(i);
             let m = mass[i];
-            let rh = step.rotate(&first[i]);
-            let pp = p.dot(p);
-            let cross_terms =
-                Matrix3::identity() * (2.0 * p.dot(&rh)) - p * rh.transpose() - rh * p.transpose();
-            let shifted = step.rotate_symmetric(&rot[i])
-                + (Matrix3::identity() * pp - p * p.transpose()) * m
-                + cross_terms;
+            let r = step.rotate(&first[i]);
+            let moved = r + p * m;
+            let shifted = step.rotate_inertia(&rot[i]) + Symmetric3::origin_shift(p, &moved, &r);
             mass[i - 1] += m;
-            first[i - 1] += rh + p * m;
+            first[i - 1] += moved;
             rot[i - 1] += shifted;
         }
         let mut out = Matrix6::zeros();
         for i in 0..N_JOINTS {
             // Wrench needed to give composite i unit rotation about its joint axis.
-            let mut n = rot[i].column(2).into_owned();
-            let mut f = Vector3::z().cross(&first[i]);
+            let mut n = rot[i].column_z();
+            // z x h, written out (see the forward pass of `rnea_on`).
+            let h = &first[i];
+            let mut f = Vector3::new(-h.y, h.x, 0.0);
             out[(i, i)] = n.z + self.armature[i];
             for j in (0..i).rev() {
                 let step = &chain.rotation[j + 1];
                 f = step.rotate(&f);
-                n = step.rotate(&n) + chain.translation[j + 1].cross(&f);
+                n = step.rotate(&n) + chain.origin(j + 1).cross(&f);
                 out[(i, j)] = n.z;
                 out[(j, i)] = n.z;
             }
@@ -260,7 +267,11 @@ impl Model {
         tau
     }
 
-    /// Forward dynamics `qdd = M^-1 (tau - C(q, qd) qd - g(q))`, no friction (rad/s^2).
+    /// Forward dynamics `qdd = M^-1 (tau - C(q, qd) qd - g(q))`, rotor armature included if
+    /// enabled, no friction (rad/s^2): the inertia matrix and the bias torques from one walk
+    /// of the chain's rotations, solved by an LDL^T factorisation unrolled for six joints.
+    /// Measured faster here than the articulated-body algorithm
+    /// ([`Model::forward_dynamics_aba`], 0.41 against 0.64 us in `puma bench`).
     #[inline]
     pub fn forward_dynamics(
         &self,
@@ -268,12 +279,22 @@ impl Model {
         qd: &JointVector,
         tau: &JointVector,
     ) -> Result<JointVector, DynamicsError> {
-        let m = self.inertia(q);
-        let bias = self.rnea(q, qd, &JointVector::zeros());
-        let chol = m
-            .cholesky()
-            .ok_or(DynamicsError::InertiaNotPositiveDefinite)?;
-        Ok(chol.solve(&(tau - bias)))
+        fastest!(match &self.twists {
+            Twists::Axes(k) => self.forward_dynamics_on(&self.chain(k, q), qd, tau),
+            Twists::General(k) => self.forward_dynamics_on(&self.chain(k, q), qd, tau),
+        })
+    }
+
+    #[inline(always)]
+    fn forward_dynamics_on<K: AxisRotation>(
+        &self,
+        chain: &Chain<'_, K>,
+        qd: &JointVector,
+        tau: &JointVector,
+    ) -> Result<JointVector, DynamicsError> {
+        let inertia = self.inertia_on(chain);
+        let bias = self.rnea_on(chain, qd, &JointVector::zeros(), &self.gravity);
+        crate::ldlt::solve(&inertia, &(tau - bias)).ok_or(DynamicsError::InertiaNotPositiveDefinite)
     }
 
     /// Kinetic energy `1/2 qd^T M qd` including the rotors if enabled (J).
@@ -296,6 +317,7 @@ impl Model {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use nalgebra::Matrix3;
 
     #[test]
     fn gravity_matches_rnea_at_rest() {
@@ -328,15 +350,58 @@ mod tests {
             let qd = JointVector::new(-0.4, 0.9, 0.1, -1.3, 0.6, 2.0);
             let qdd = JointVector::new(1.1, -0.3, 2.2, 0.5, -1.7, 0.8);
             let g = m.gravity;
+            let (by_swaps, by_matrices) = (m.chain(&swaps, &q), m.chain(&matrices, &q));
             let (a, b) = (
-                m.rnea_in(&swaps, &q, &qd, &qdd, &g),
-                m.rnea_in(&matrices, &q, &qd, &qdd, &g),
+                m.rnea_on(&by_swaps, &qd, &qdd, &g),
+                m.rnea_on(&by_matrices, &qd, &qdd, &g),
             );
             assert!((a - b).amax() < 1e-12, "{a} {b}");
-            let (a, b) = (m.inertia_in(&swaps, &q), m.inertia_in(&matrices, &q));
+            let (a, b) = (m.inertia_on(&by_swaps), m.inertia_on(&by_matrices));
             assert!((a - b).amax() < 1e-12, "{a} {b}");
-            let (a, b) = (m.gravity_in(&swaps, &q), m.gravity_in(&matrices, &q));
+            let (a, b) = (m.gravity_on(&by_swaps), m.gravity_on(&by_matrices));
             assert!((a - b).amax() < 1e-12, "{a} {b}");
+            let (a, b) = (
+                m.forward_dynamics_on(&by_swaps, &qd, &qdd).unwrap(),
+                m.forward_dynamics_on(&by_matrices, &qd, &qdd).unwrap(),
+            );
+            assert!((a - b).amax() < 1e-10, "{a} {b}");
+        }
+    }
+
+    /// The routines as called (compiled for AVX2 where this processor has it, see
+    /// `crate::isa`) give the same bits as compiled for the x86-64 baseline: a simulation
+    /// replays identically on any machine. (Without AVX2 both are the baseline.)
+    #[test]
+    fn every_processor_gets_the_same_bits() {
+        let mut loaded = Model::puma560();
+        loaded.set_payload(Some(crate::Payload {
+            mass_kg: 1.5,
+            com_in_flange_m: Vector3::new(0.02, -0.01, 0.08),
+            inertia_com_kg_m2: Matrix3::from_diagonal(&Vector3::new(2e-3, 3e-3, 1e-3)),
+        }));
+        for m in [Model::puma560(), Model::akb(), loaded] {
+            let Twists::Axes(k) = m.twists else {
+                panic!("the built-in sets' twists are quarter turns");
+            };
+            for t in 0..20 {
+                let t = t as f64;
+                let q = JointVector::from_fn(|i, _| (0.7 * t + 1.3 * i as f64).sin() * 2.5);
+                let qd = JointVector::from_fn(|i, _| (0.3 * t - 0.9 * i as f64).cos() * 1.5);
+                let u = JointVector::from_fn(|i, _| (1.1 * t + 0.4 * i as f64).sin() * 30.0);
+                let baseline = crate::isa::run_baseline(|| {
+                    let c = m.chain(&k, &q);
+                    (
+                        m.rnea_on(&c, &qd, &u, &m.gravity),
+                        m.inertia_on(&c),
+                        m.gravity_on(&c),
+                        m.forward_dynamics_on(&c, &qd, &u).unwrap(),
+                    )
+                });
+                assert_eq!(baseline.0, m.rnea(&q, &qd, &u));
+                assert_eq!(baseline.1, m.inertia(&q));
+                assert_eq!(baseline.2, m.gravity(&q));
+                assert_eq!(baseline.3, m.forward_dynamics(&q, &qd, &u).unwrap());
+            }
         }
     }
 

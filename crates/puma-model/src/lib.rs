@@ -50,12 +50,15 @@ mod aba;
 pub mod diffik;
 pub mod dynamics;
 pub mod ik;
+mod isa;
 pub mod kinematics;
+mod ldlt;
 pub mod model;
 pub mod params;
 mod placement;
 pub mod reference;
 pub mod rotation;
+mod symmetric;
 pub mod tool;
 pub mod wrench;
 

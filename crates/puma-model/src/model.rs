@@ -175,7 +175,7 @@ pub struct Model {
     /// Each body's first moment `m c` and inertia about its joint frame's origin (the
     /// composite-rigid-body algorithm's starting composites), kept with `bodies`.
     pub(crate) first_moments: [Vector3<f64>; N_JOINTS],
-    pub(crate) inertias_about_origin: [Matrix3<f64>; N_JOINTS],
+    pub(crate) inertias_about_origin: [crate::symmetric::Symmetric3; N_JOINTS],
     /// The rotations of `placements[1..]` as the dynamics applies them.
     pub(crate) twists: crate::placement::Twists,
     pub(crate) payload: Option<Payload>,
@@ -328,7 +328,7 @@ impl Model {
             link_bodies,
             bodies: link_bodies,
             first_moments: [Vector3::zeros(); N_JOINTS],
-            inertias_about_origin: [Matrix3::zeros(); N_JOINTS],
+            inertias_about_origin: [crate::symmetric::Symmetric3::ZERO; N_JOINTS],
             twists: crate::placement::Twists::of(&placements),
             payload: None,
             mounted_tool: None,
@@ -371,7 +371,9 @@ impl Model {
             self.bodies[N_JOINTS - 1] = self.bodies[N_JOINTS - 1].combined(&payload_in_j6);
         }
         self.first_moments = self.bodies.map(|b| b.first_moment());
-        self.inertias_about_origin = self.bodies.map(|b| b.inertia_about_origin());
+        self.inertias_about_origin = self
+            .bodies
+            .map(|b| crate::symmetric::Symmetric3::from_upper(&b.inertia_about_origin()));
         self.armature = match self.armature_override {
             Some(a) => a,
             None if self.motor_inertia => self.armature_full,

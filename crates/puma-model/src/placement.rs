@@ -13,6 +13,8 @@
 
 use nalgebra::{Matrix3, Vector3};
 
+use crate::symmetric::Symmetric3;
+
 /// A constant rotation of the chain, applied to vectors and to symmetric matrices (inertias).
 pub(crate) trait AxisRotation: Copy {
     /// `K v`.
@@ -22,6 +24,8 @@ pub(crate) trait AxisRotation: Copy {
     /// `K M K^T`: a matrix (an inertia, a block of one) of the rotated frame in the other's
     /// axes.
     fn rotate_matrix(&self, m: &Matrix3<f64>) -> Matrix3<f64>;
+    /// `K S K^T` of a symmetric `S` (an inertia).
+    fn rotate_inertia(&self, s: &Symmetric3) -> Symmetric3;
 }
 
 impl AxisRotation for Matrix3<f64> {
@@ -38,6 +42,11 @@ impl AxisRotation for Matrix3<f64> {
     #[inline(always)]
     fn rotate_matrix(&self, m: &Matrix3<f64>) -> Matrix3<f64> {
         self * m * self.transpose()
+    }
+
+    #[inline(always)]
+    fn rotate_inertia(&self, s: &Symmetric3) -> Symmetric3 {
+        Symmetric3::from_upper(&self.rotate_matrix(&s.matrix()))
     }
 }
 
@@ -125,6 +134,39 @@ impl AxisRotation for QuarterTwist {
             ),
         }
     }
+
+    #[inline(always)]
+    fn rotate_inertia(&self, s: &Symmetric3) -> Symmetric3 {
+        // The upper triangles of `rotate_matrix`'s cases.
+        let (xx, yy, zz, xy, xz, yz) = (s.xx, s.yy, s.zz, s.xy, s.xz, s.yz);
+        match self {
+            Self::None => *s,
+            Self::Plus => Symmetric3 {
+                xx,
+                yy: zz,
+                zz: yy,
+                xy: -xz,
+                xz: xy,
+                yz: -yz,
+            },
+            Self::Minus => Symmetric3 {
+                xx,
+                yy: zz,
+                zz: yy,
+                xy: xz,
+                xz: -xy,
+                yz: -yz,
+            },
+            Self::Half => Symmetric3 {
+                xx,
+                yy,
+                zz,
+                xy: -xy,
+                xz: -xz,
+                yz,
+            },
+        }
+    }
 }
 
 /// The rotation of one step of the chain, `K Rz(theta)`, from the sine and cosine of theta.
@@ -165,19 +207,35 @@ impl<K: AxisRotation> StepRotation<K> {
     /// `(K Rz) S (K Rz)^T` of a symmetric `S`: an inertia of the joint's frame in its
     /// parent's axes.
     #[inline(always)]
-    pub(crate) fn rotate_symmetric(&self, m: &Matrix3<f64>) -> Matrix3<f64> {
+    pub(crate) fn rotate_inertia(&self, m: &Symmetric3) -> Symmetric3 {
         let (s, c) = (self.sin, self.cos);
-        let (xx, yy, xy) = (m[(0, 0)], m[(1, 1)], m[(0, 1)]);
-        let (xz, yz, zz) = (m[(0, 2)], m[(1, 2)], m[(2, 2)]);
+        let Symmetric3 {
+            xx,
+            yy,
+            zz,
+            xy,
+            xz,
+            yz,
+        } = *m;
         // Rz S Rz^T: the xy block turned by theta, the z column by the same 2-D rotation.
         let (cc, ss, cs) = (c * c, s * s, c * s);
-        let rxx = cc * xx - 2.0 * cs * xy + ss * yy;
-        let ryy = ss * xx + 2.0 * cs * xy + cc * yy;
-        let rxy = cs * (xx - yy) + (cc - ss) * xy;
-        let rxz = c * xz - s * yz;
-        let ryz = s * xz + c * yz;
-        let turned = Matrix3::new(rxx, rxy, rxz, rxy, ryy, ryz, rxz, ryz, zz);
-        self.placement.rotate_matrix(&turned)
+        let cs_xy2 = 2.0 * cs * xy;
+        let turned = Symmetric3 {
+            xx: cc * xx - cs_xy2 + ss * yy,
+            yy: ss * xx + cs_xy2 + cc * yy,
+            zz,
+            xy: cs * (xx - yy) + (cc - ss) * xy,
+            xz: c * xz - s * yz,
+            yz: s * xz + c * yz,
+        };
+        self.placement.rotate_inertia(&turned)
+    }
+
+    /// [`StepRotation::rotate_inertia`] of a symmetric matrix held in full (its upper
+    /// triangle is read).
+    #[inline(always)]
+    pub(crate) fn rotate_symmetric(&self, m: &Matrix3<f64>) -> Matrix3<f64> {
+        self.rotate_inertia(&Symmetric3::from_upper(m)).matrix()
     }
 
     /// `(K Rz) M (K Rz)^T` of any `M`.
@@ -252,6 +310,11 @@ mod tests {
             assert_eq!(t.rotate(&v), k * v);
             assert_eq!(t.rotate_back(&v), k.transpose() * v);
             assert_eq!(t.rotate_matrix(&m), k * m * k.transpose());
+            let s = Symmetric3::from_upper(&(m + m.transpose()));
+            assert_eq!(
+                t.rotate_inertia(&s).matrix(),
+                k * s.matrix() * k.transpose()
+            );
             assert_eq!(QuarterTwist::of(&k), Some(t));
         }
         // Anything else is not one.

@@ -101,7 +101,13 @@ fn bench_json_has_every_key() {
         "rnea_ns",
         "inertia_ns",
         "gravity_ns",
+        "coriolis_ns",
         "fdyn_ns",
+        "fdyn_aba_ns",
+        "pd_tick_ns",
+        "ct_tick_ns",
+        "ct_full_tick_ns",
+        "sim_step_ns",
     ] {
         assert!(lines[0][key].as_f64().unwrap() > 0.0, "{key}");
     }
