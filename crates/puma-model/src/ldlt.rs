@@ -1,4 +1,5 @@
-//! `M x = b` for a joint-space inertia matrix: LDL^T factorisation written for the six joints.
+//! `M x = b` for a joint-space inertia matrix: LDL^T factorisation written for the six joints,
+//! used by forward dynamics and by the simulated plant's solve with stuck joints.
 //!
 //! Every loop has constant bounds, so the compiler unrolls them into straight-line code with no
 //! index checks, as code generated for one robot would be; nothing is allocated. nalgebra's
@@ -14,7 +15,7 @@ use crate::{JointVector, N_JOINTS};
 /// `x` with `m x = b` for a symmetric `m` (only its lower triangle is read), or `None` when `m`
 /// is not positive definite (a pivot not above zero, or not a number).
 #[inline(always)]
-pub(crate) fn solve(m: &Matrix6<f64>, b: &JointVector) -> Option<JointVector> {
+pub fn solve(m: &Matrix6<f64>, b: &JointVector) -> Option<JointVector> {
     // l[i][k] = L_ik for k < i; ld[i][k] = L_ik D_k, kept to save a product in every sum.
     let mut l = [[0.0_f64; N_JOINTS]; N_JOINTS];
     let mut ld = [[0.0_f64; N_JOINTS]; N_JOINTS];

@@ -52,7 +52,7 @@ pub mod dynamics;
 pub mod ik;
 mod isa;
 pub mod kinematics;
-mod ldlt;
+pub mod ldlt;
 pub mod model;
 pub mod params;
 mod placement;

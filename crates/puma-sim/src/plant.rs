@@ -565,10 +565,7 @@ impl Plant {
 }
 
 fn solve_spd(m: &Matrix6<f64>, rhs: &JointVector) -> JointVector {
-    match Cholesky::<f64, U6>::new(*m) {
-        Some(c) => c.solve(rhs),
-        // A non-positive-definite inertia would be a model error; keep the arm still rather
-        // than produce NaN.
-        None => JointVector::zeros(),
-    }
+    // A non-positive-definite inertia would be a model error; keep the arm still rather than
+    // produce NaN.
+    puma_model::ldlt::solve(m, rhs).unwrap_or_else(JointVector::zeros)
 }
