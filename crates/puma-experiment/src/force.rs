@@ -22,19 +22,18 @@
 //! tangential <= 1 mm RMS) are reported next to what was measured in the README.
 
 use std::path::PathBuf;
-use std::sync::Arc;
 
 use anyhow::Context as _;
 use puma_control::AnyController;
 use puma_model::{tool_down_at, JointVector, Model, Tool};
 use puma_servo::log::{read_mcap, LogTable};
-use puma_servo::{ContactStats, LogFiles, ServoConfig, ServoLoop, ServoThread, ThreadOptions};
+use puma_servo::{ContactStats, LogFiles, ServoConfig, ServoLoop};
 use puma_sim::{Pacing, Scene};
-use puma_tasks::{parse_task, LocalArm, TaskExecutor, TaskOutcome};
 use serde::Serialize;
 
 use crate::experiment::{declare_friction_mismatch, write_metrics_json, ExperimentOptions};
 use crate::plots::{write_force_figures, ForceSeries};
+use crate::session::{TaskFailure, TaskSession};
 use crate::setup as arm_setup;
 
 /// The controllers the force scenario compares.
@@ -173,27 +172,6 @@ fn probe_down_at(
         .map_err(|e| anyhow::anyhow!("the probe cannot point down at ({x}, {y}, {z}): {e}"))
 }
 
-/// Runs a task; a failure is returned as the task's name and error.
-fn task(
-    ex: &TaskExecutor,
-    name: &str,
-    body: serde_json::Value,
-) -> Result<TaskOutcome, (String, String)> {
-    let request = parse_task(name, body.to_string().as_bytes())
-        .map_err(|e| (name.to_string(), e.to_string()))?;
-    let outcome = ex.run(request);
-    if outcome.ok {
-        Ok(outcome)
-    } else {
-        let why = outcome
-            .error
-            .as_ref()
-            .map(|e| e.to_string())
-            .unwrap_or_else(|| "failed".into());
-        Err((name.to_string(), why))
-    }
-}
-
 /// What the task sequence of one run returned.
 #[derive(Default)]
 struct Outcomes {
@@ -205,19 +183,18 @@ struct Outcomes {
 
 /// The sequence of one run, up to the first failure.
 fn sequence(
-    ex: &TaskExecutor,
-    link: &LocalArm,
+    session: &TaskSession,
     model: &Model,
     controller: &str,
     surface: &Surface,
     out: &mut Outcomes,
-) -> Result<(), (String, String)> {
+) -> Result<(), TaskFailure> {
     let v = |body: &str| -> serde_json::Value { serde_json::from_str(body).expect("literal JSON") };
-    task(ex, "calibrate", v(r#"{"version":1}"#))?;
-    task(ex, "tare", v(r#"{"version":1}"#))?;
-    let id = task(ex, "identify-tool", v(r#"{"version":1}"#))?;
+    session.must("calibrate", v(r#"{"version":1}"#))?;
+    session.must("tare", v(r#"{"version":1}"#))?;
+    let id = session.must("identify-tool", v(r#"{"version":1}"#))?;
     out.identified = id.tool;
-    let here = JointVector::from(link.state().q_des_rad);
+    let here = JointVector::from(session.link.state().q_des_rad);
     let [x, y] = SLIDE_START_XY_M;
     let tip_radius_m = model.mounted_tool().map_or(0.0, |t| t.tip_radius_m);
     let start = probe_down_at(
@@ -227,20 +204,20 @@ fn sequence(
         surface.top_m + tip_radius_m + APPROACH_HEIGHT_M,
         &here,
     )
-    .map_err(|e| ("move".to_string(), e.to_string()))?;
+    .map_err(|e| TaskFailure {
+        task: "move".to_string(),
+        why: e.to_string(),
+    })?;
     let q: [f64; 6] = start.into();
-    task(
-        ex,
+    session.must(
         "move",
         serde_json::json!({"version": 1, "joint_rad": q, "speed_fraction": 0.3}),
     )?;
-    task(
-        ex,
+    session.must(
         "controller",
         serde_json::json!({"version": 1, "name": controller}),
     )?;
-    let approach = task(
-        ex,
+    let approach = session.must(
         "guarded-move",
         serde_json::json!({
             "version": 1,
@@ -250,13 +227,11 @@ fn sequence(
         }),
     )?;
     out.approach = approach.contact;
-    task(
-        ex,
+    session.must(
         "press",
         serde_json::json!({"version": 1, "force_n": SET_POINT_N, "duration_s": 1.0}),
     )?;
-    let slide = task(
-        ex,
+    let slide = session.must(
         "slide",
         serde_json::json!({
             "version": 1,
@@ -269,13 +244,12 @@ fn sequence(
         out.slide = o.contact;
     }
     slide?;
-    let hold = task(
-        ex,
+    let hold = session.must(
         "press",
         serde_json::json!({"version": 1, "force_n": SET_POINT_N, "duration_s": 1.0}),
     )?;
     out.hold = hold.contact;
-    task(ex, "retract", v(r#"{"version":1,"distance_m":0.03}"#))?;
+    session.must("retract", v(r#"{"version":1,"distance_m":0.03}"#))?;
     Ok(())
 }
 
@@ -325,18 +299,17 @@ fn run_one(
     )
     .with_context(|| format!("{controller} on the {}: starting the loop", surface.name))?;
     declare_friction_mismatch(&mut servo, options.friction_scale);
-    let (thread, handle, status) = ServoThread::spawn(servo, ThreadOptions::default())?;
-    let link = Arc::new(LocalArm::new(thread, handle, status));
-    let ex = TaskExecutor::spawn(Box::new(link.clone()), model.clone())?;
+    let session = TaskSession::spawn(servo, model, None)
+        .with_context(|| format!("{controller} on the {}", surface.name))?;
     let mut outcomes = Outcomes::default();
-    let result = sequence(&ex, &link, model, controller, surface, &mut outcomes);
-    let final_state = link.state().state;
-    ex.shutdown();
-    link.shutdown()
-        .with_context(|| format!("{controller} on the {}: stopping the loop", surface.name))?;
+    let result = sequence(&session, model, controller, surface, &mut outcomes);
+    let final_state = session.state();
+    session
+        .shutdown()
+        .with_context(|| format!("{controller} on the {}", surface.name))?;
     let (failed_task, error) = match result {
         Ok(()) => (None, None),
-        Err((t, e)) => (Some(t), Some(e)),
+        Err(failure) => (Some(failure.task), Some(failure.why)),
     };
     let slide = outcomes.slide;
     let run = ForceRun {

@@ -34,7 +34,7 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::{Arc, Mutex};
+use std::sync::Mutex;
 
 use anyhow::Context as _;
 use nalgebra::{Matrix3, Vector3};
@@ -42,10 +42,10 @@ use puma_control::AnyController;
 use puma_coordinator::{AlternativeSet, Cost, Requirements};
 use puma_history::HistoryJournal;
 use puma_model::{JointVector, Model, Payload};
-use puma_servo::{ServoConfig, ServoLoop, ServoThread, ThreadOptions};
+use puma_servo::{ServoConfig, ServoLoop};
 use puma_sim::Pacing;
 use puma_tasks::coordinated::outcome_of;
-use puma_tasks::{parse_task, Coordination, LocalArm, TaskExecutor, TaskOutcome};
+use puma_tasks::{Coordination, TaskOutcome};
 use puma_traj::oat::oat_to_rotation;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -54,6 +54,7 @@ use serde_json::{json, Value};
 
 use crate::experiment::{write_metrics_json, ExperimentOptions};
 use crate::plots::{write_learn_figures, LearnSeries};
+use crate::session::TaskSession;
 use crate::setup as arm_setup;
 
 /// Tasks of the scenario unless `--trials` says otherwise.
@@ -349,8 +350,7 @@ enum RunKind {
 /// A simulated arm from power-on with its loop, its task executor journaled into the
 /// history, calibrated.
 struct Session {
-    link: Arc<LocalArm>,
-    executor: TaskExecutor,
+    tasks: TaskSession,
     journal_path: PathBuf,
 }
 
@@ -387,8 +387,6 @@ impl Session {
             config,
         )
         .with_context(|| format!("{label}: starting the loop"))?;
-        let (thread, handle, status) = ServoThread::spawn(servo, ThreadOptions::default())?;
-        let link = Arc::new(LocalArm::new(thread, handle, status));
         let plant = json!({
             "io": "Sim",
             "plant_params": options.plant.name,
@@ -401,16 +399,10 @@ impl Session {
         let journal = HistoryJournal::open(history, &model.params().name, plant)
             .with_context(|| format!("{label}: opening {}", history.display()))?;
         let journal_path = journal.path().to_path_buf();
-        let executor = TaskExecutor::spawn_with_journal(
-            Box::new(link.clone()),
-            model.clone(),
-            None,
-            puma_tasks::VisionSetup::simulated_default(),
-            Some(Box::new(journal)),
-        )?;
+        let tasks = TaskSession::spawn(servo, model, Some(Box::new(journal)))
+            .with_context(|| label.to_string())?;
         let session = Self {
-            link,
-            executor,
+            tasks,
             journal_path,
         };
         session
@@ -421,34 +413,20 @@ impl Session {
 
     /// Runs a task of the scenario's own making (a refused request is the scenario's error).
     fn task(&self, name: &str, body: Value) -> anyhow::Result<TaskOutcome> {
-        let request = parse_task(name, body.to_string().as_bytes())
-            .map_err(|e| anyhow::anyhow!("{name} {body}: {e}"))?;
-        Ok(self.executor.run(request))
+        Ok(self.tasks.run(name, body)?)
     }
 
     fn must(&self, name: &str, body: Value) -> anyhow::Result<TaskOutcome> {
-        let outcome = self.task(name, body)?;
-        if outcome.ok {
-            Ok(outcome)
-        } else {
-            anyhow::bail!(
-                "{name}: {}",
-                outcome
-                    .error
-                    .as_ref()
-                    .map_or("failed".to_string(), |e| e.to_string())
-            )
-        }
+        Ok(self.tasks.must(name, body)?)
     }
 
     /// After a task that did not end holding: a reset, a calibration if the fault lost it,
     /// and a slow move to `goal`.
     fn recover(&self, goal: &Goal) -> anyhow::Result<()> {
-        let state = || self.link.state().state;
-        if state() != "holding" {
+        if self.tasks.state() != "holding" {
             self.must("reset", json!({"version": 1}))?;
         }
-        if state() != "holding" {
+        if self.tasks.state() != "holding" {
             self.must("calibrate", json!({"version": 1}))?;
         }
         self.must(
@@ -464,9 +442,7 @@ impl Session {
     }
 
     fn shutdown(self) -> anyhow::Result<()> {
-        self.executor.shutdown();
-        self.link.shutdown().context("stopping the loop")?;
-        Ok(())
+        self.tasks.shutdown()
     }
 }
 
@@ -517,7 +493,7 @@ fn run_one(
             }
             (RunKind::Coordinator, None) => unreachable!("a coordinator run has a coordination"),
         };
-        let held = session.link.state().state == "holding";
+        let held = session.tasks.state() == "holding";
         if !held || trial.error.is_some() {
             session
                 .recover(goal)
@@ -539,7 +515,7 @@ fn coordinated_trial(
     let mut body = target;
     body["require"] = serde_json::to_value(requirement())?;
     let run = coordination
-        .run_move(&session.executor, &body, None)
+        .run_move(&session.tasks.executor, &body, None)
         .map_err(|e| anyhow::anyhow!("task {index}: the coordinated move was refused: {e}"))?;
     let mut trial = Trial::of(
         index,

@@ -49,6 +49,7 @@ pub mod force;
 pub mod learn;
 pub mod plots;
 pub mod rig;
+pub mod session;
 pub mod setup;
 pub mod vision_bench;
 pub mod visual;
