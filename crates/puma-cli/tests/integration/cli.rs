@@ -7,6 +7,7 @@ use std::time::Duration;
 use serde_json::Value;
 
 use crate::common;
+use crate::contract::HISTORY_LINE_KEYS;
 /// Longest any one command of these tests may run (the longest runs a few seconds).
 const LIMIT: Duration = Duration::from_secs(300);
 
@@ -462,14 +463,7 @@ fn puma_history_lists_filters_and_refuses_saying_why() {
     let (code, lines, err) = puma(&["history", "--db", db_arg, "--task", "move", "--json"], "");
     assert_eq!(code, 0, "{err}");
     assert_eq!(lines.len(), 1);
-    for key in [
-        "task_id",
-        "task",
-        "ok",
-        "controller",
-        "evaluation",
-        "started_unix_s",
-    ] {
+    for key in HISTORY_LINE_KEYS {
         assert!(lines[0].get(key).is_some(), "{key} in {}", lines[0]);
     }
     assert_eq!(lines[0]["evaluation"]["final_position_error_m"], 0.000_25);

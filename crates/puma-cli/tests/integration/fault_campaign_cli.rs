@@ -8,42 +8,15 @@
 //! library level `crates/puma-experiment/tests/integration/fault_campaign.rs`.
 
 use std::path::Path;
-use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Command;
+use std::time::Duration;
 
 use serde_json::Value;
 
+use crate::common;
+
 /// Longest a single `puma servo-stats` run may take (debug build, loaded machine).
 const RUN_LIMIT: Duration = Duration::from_secs(120);
-
-/// Runs `puma` to completion within `limit`; kills it and panics saying what it waited for
-/// otherwise. Returns the exit code and standard output.
-fn run_with_limit(args: &[&str], limit: Duration, what: &str) -> (i32, String) {
-    let mut child: Child = Command::new(env!("CARGO_BIN_EXE_puma"))
-        .args(args)
-        .stdin(Stdio::null())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("puma runs");
-    let started = Instant::now();
-    loop {
-        match child.try_wait().expect("waiting for puma") {
-            Some(_) => break,
-            None if started.elapsed() > limit => {
-                let _ = child.kill();
-                let _ = child.wait();
-                panic!("{what}: no exit within {limit:?}; killed");
-            }
-            None => std::thread::sleep(Duration::from_millis(20)),
-        }
-    }
-    let out = child.wait_with_output().expect("output");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into_owned(),
-    )
-}
 
 /// The last row of a tick log, by column name.
 fn last_row(csv: &Path) -> (Vec<String>, Vec<String>) {
@@ -85,8 +58,9 @@ fn every_fault_through_the_command_line_ends_named_with_the_arm_at_rest_in_the_l
         for (fault, expected) in faults {
             let dir = base.join(format!("{controller}-{}", fault.replace([':', '@'], "_")));
             let what = format!("servo-stats --controller {controller} --inject {fault}");
-            let (code, stdout) = run_with_limit(
-                &[
+            // In its own process group, its output read as it comes, killed on expiry.
+            let finished = common::run(
+                Command::new(env!("CARGO_BIN_EXE_puma")).args([
                     "servo-stats",
                     "--motion",
                     "--seconds",
@@ -98,10 +72,11 @@ fn every_fault_through_the_command_line_ends_named_with_the_arm_at_rest_in_the_l
                     "--log",
                     dir.to_str().unwrap(),
                     "--json",
-                ],
+                ]),
                 RUN_LIMIT,
-                &what,
+                what.as_str(),
             );
+            let (code, stdout) = (finished.code(), finished.stdout);
             let json: Value = serde_json::from_str(stdout.trim())
                 .unwrap_or_else(|e| panic!("{what}: {e}: {stdout}"));
             if expected == "-" {

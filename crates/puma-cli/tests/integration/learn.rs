@@ -9,6 +9,7 @@ use std::time::Duration;
 use serde_json::Value;
 
 use crate::common;
+use crate::contract::HISTORY_LINE_KEYS;
 
 /// Longest the scenario may run here (17 runs of a few tasks each, debug build, loaded machine).
 const LIMIT: Duration = Duration::from_secs(600);
@@ -137,14 +138,7 @@ fn the_learn_scenario_reports_its_contract_and_keeps_every_task_in_its_history()
         .collect();
     let mut per_run: BTreeMap<String, usize> = BTreeMap::new();
     for m in &moves {
-        for key in [
-            "task_id",
-            "task",
-            "ok",
-            "controller",
-            "evaluation",
-            "started_unix_s",
-        ] {
+        for key in HISTORY_LINE_KEYS {
             assert!(m.get(key).is_some(), "{key}: {m}");
         }
         assert_eq!(m["plant"]["scenario"], "learn");

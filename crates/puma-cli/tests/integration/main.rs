@@ -7,6 +7,7 @@
 mod cli;
 #[path = "../common/mod.rs"]
 mod common;
+mod contract;
 mod experiment;
 mod export;
 mod fault_campaign_cli;
