@@ -11,9 +11,10 @@
 
 use nalgebra::{Matrix3, Vector3};
 
+use crate::dynamics::Chain;
 use crate::isa::fastest;
 use crate::model::Model;
-use crate::placement::{AxisRotation, StepRotation, Twists};
+use crate::placement::{AxisRotation, Twists};
 use crate::{JointVector, N_JOINTS};
 
 /// `v^` such that `v^ w = v x w`.
@@ -55,23 +56,19 @@ impl Model {
         tau: &JointVector,
     ) -> JointVector {
         fastest!(match &self.twists {
-            Twists::Axes(k) => self.aba_in(k, q, qd, tau),
-            Twists::General(k) => self.aba_in(k, q, qd, tau),
+            Twists::Axes(k) => self.aba_on(&self.chain(k, q), qd, tau),
+            Twists::General(k) => self.aba_on(&self.chain(k, q), qd, tau),
         })
     }
 
     #[inline(always)]
-    fn aba_in<K: AxisRotation>(
+    fn aba_on<K: AxisRotation>(
         &self,
-        twists: &[K; N_JOINTS],
-        q: &JointVector,
+        chain: &Chain<'_, K>,
         qd: &JointVector,
         tau: &JointVector,
     ) -> JointVector {
-        let trig = self.joint_trig(q);
-        let step: [StepRotation<K>; N_JOINTS] =
-            std::array::from_fn(|i| StepRotation::new(twists[i], trig.sin[i], trig.cos[i]));
-        let origin = |i: usize| self.placements[i].translation.vector;
+        let step = &chain.rotation;
         let ez = Vector3::z();
 
         // Pass 1, outward: each body's velocity, its velocity-product acceleration c and its
@@ -92,7 +89,7 @@ impl Model {
             let carried = if i == 0 {
                 Vector3::zeros()
             } else {
-                velocity + omega.cross(&origin(i))
+                velocity + omega.cross(chain.origin(i))
             };
             velocity = step[i].rotate_back(&carried);
             omega = step[i].rotate_back(&omega) + ez * qd[i];
@@ -146,7 +143,7 @@ impl Model {
             // A += p^ B^T - B p^ - p^ C p^, B += p^ C (with B p^ = -(p^ B^T)^T and
             // (p^ C) p^ = -(p^ (p^ C)^T)^T: crosses, no skew-matrix products).
             let s = &step[i];
-            let p = origin(i);
+            let p = *chain.origin(i);
             let ar = s.rotate_symmetric(&a);
             let br = s.rotate_matrix(&b);
             let cr = s.rotate_symmetric(&c);
@@ -166,14 +163,12 @@ impl Model {
         // the base, in the axes joint 1 turns in), each joint's from what its body takes.
         let mut qdd = JointVector::zeros();
         let mut alpha = Vector3::zeros();
-        let mut accel = -self.placements[0]
-            .rotation
-            .inverse_transform_vector(&self.gravity);
+        let mut accel = -self.in_first_placement(&self.gravity);
         for i in 0..N_JOINTS {
             let carried = if i == 0 {
                 accel
             } else {
-                accel + alpha.cross(&origin(i))
+                accel + alpha.cross(chain.origin(i))
             };
             accel = step[i].rotate_back(&carried) + c_linear[i];
             alpha = step[i].rotate_back(&alpha) + c_angular[i];
@@ -227,7 +222,8 @@ mod tests {
                 let Twists::Axes(k) = model.twists else {
                     panic!("the built-in sets' twists are quarter turns");
                 };
-                let baseline = crate::isa::run_baseline(|| model.aba_in(&k, &q, &qd, &tau));
+                let baseline =
+                    crate::isa::run_baseline(|| model.aba_on(&model.chain(&k, &q), &qd, &tau));
                 assert_eq!(aba, baseline);
                 let ldlt = model.forward_dynamics(&q, &qd, &tau).unwrap();
                 for qdd in [aba, ldlt] {

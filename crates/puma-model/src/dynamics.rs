@@ -45,22 +45,26 @@ pub enum DynamicsError {
 /// its parent, `K_i Rz(q_i)` applied as its structure allows ([`AxisRotation`]), and its origin
 /// there. Joint 1's rotation leaves out the base's placement, which enters through gravity
 /// only: expressed in the placement's axes once, it is what joint 1's turn rotates.
-struct Chain<'a, K> {
-    rotation: [StepRotation<K>; N_JOINTS],
+pub(crate) struct Chain<'a, K> {
+    pub(crate) rotation: [StepRotation<K>; N_JOINTS],
     placements: &'a [Pose; N_JOINTS],
 }
 
 impl<K> Chain<'_, K> {
     /// Joint frame i's origin in its parent frame (m).
     #[inline(always)]
-    fn origin(&self, i: usize) -> &Vector3<f64> {
+    pub(crate) fn origin(&self, i: usize) -> &Vector3<f64> {
         &self.placements[i].translation.vector
     }
 }
 
 impl Model {
     #[inline(always)]
-    fn chain<K: AxisRotation>(&self, twists: &[K; N_JOINTS], q: &JointVector) -> Chain<'_, K> {
+    pub(crate) fn chain<K: AxisRotation>(
+        &self,
+        twists: &[K; N_JOINTS],
+        q: &JointVector,
+    ) -> Chain<'_, K> {
         let trig = self.joint_trig(q);
         Chain {
             rotation: std::array::from_fn(|i| {
@@ -72,7 +76,7 @@ impl Model {
 
     /// A world vector (gravity) in the axes joint 1 turns in: the base placement's.
     #[inline(always)]
-    fn in_first_placement(&self, v: &Vector3<f64>) -> Vector3<f64> {
+    pub(crate) fn in_first_placement(&self, v: &Vector3<f64>) -> Vector3<f64> {
         self.placements[0].rotation.inverse_transform_vector(v)
     }
 
