@@ -406,34 +406,26 @@ impl Session {
             journal_path,
         };
         session
+            .tasks
             .must("calibrate", json!({"version": 1}))
             .with_context(|| format!("{label}: calibrating"))?;
         Ok(session)
-    }
-
-    /// Runs a task of the scenario's own making (a refused request is the scenario's error).
-    fn task(&self, name: &str, body: Value) -> anyhow::Result<TaskOutcome> {
-        Ok(self.tasks.run(name, body)?)
-    }
-
-    fn must(&self, name: &str, body: Value) -> anyhow::Result<TaskOutcome> {
-        Ok(self.tasks.must(name, body)?)
     }
 
     /// After a task that did not end holding: a reset, a calibration if the fault lost it,
     /// and a slow move to `goal`.
     fn recover(&self, goal: &Goal) -> anyhow::Result<()> {
         if self.tasks.state() != "holding" {
-            self.must("reset", json!({"version": 1}))?;
+            self.tasks.must("reset", json!({"version": 1}))?;
         }
         if self.tasks.state() != "holding" {
-            self.must("calibrate", json!({"version": 1}))?;
+            self.tasks.must("calibrate", json!({"version": 1}))?;
         }
-        self.must(
+        self.tasks.must(
             "controller",
             json!({"version": 1, "name": RECOVERY_CONTROLLER}),
         )?;
-        self.must(
+        self.tasks.must(
             "move",
             json!({"version": 1, "joint_rad": goal.q_rad,
                    "speed_fraction": RECOVERY_SPEED_FRACTION}),
@@ -476,7 +468,7 @@ fn run_one(
             (RunKind::Coordinator, Some(c)) => coordinated_trial(c, &session, index, target)?,
             (RunKind::Fixed(i), _) => {
                 let alternative = &set.alternatives[*i];
-                let switched = session.task(
+                let switched = session.tasks.run(
                     "controller",
                     json!({"version": 1, "name": alternative.controller}),
                 )?;
@@ -488,7 +480,7 @@ fn run_one(
                 );
                 let mut body = target;
                 body["speed_fraction"] = json!(alternative.speed_fraction);
-                let moved = session.task("move", body)?;
+                let moved = session.tasks.run("move", body)?;
                 Trial::of(index, label.clone(), &moved, &req)
             }
             (RunKind::Coordinator, None) => unreachable!("a coordinator run has a coordination"),
